@@ -1,0 +1,124 @@
+"""The ``homogame`` command line.
+
+Bad input (a scenario file that does not load, a bad option) gets a one-line error and exit
+code 2, never a traceback. Outputs are written in order of value: metrics and trajectories
+first, plots last, so a failing plot loses nothing already computed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+from .config import CONTROLLERS, ScenarioError, load_scenario
+
+REPO_DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
+DEFAULT_SCENARIO = "three_robot_crossing"
+
+
+def resolve_scenario(spec: str | None) -> Path:
+    """A scenario path, or the name of a file in ``diagrams/`` (with or without .yaml)."""
+    spec = spec or DEFAULT_SCENARIO
+    path = Path(spec)
+    if path.exists():
+        return path
+    for candidate in (REPO_DIAGRAMS / spec, REPO_DIAGRAMS / f"{spec}.yaml"):
+        if candidate.exists():
+            return candidate
+    return path  # load_scenario reports the missing file
+
+
+def write_trajectories_csv(result, path: Path) -> None:
+    """One row per sample and agent: t, agent, x, y, theta."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t", "agent", "x", "y", "theta"])
+        for k, t in enumerate(result.times):
+            for n, agent in enumerate(result.scenario.agents):
+                x, y, th = result.states[k, n]
+                w.writerow([f"{t:.3f}", agent.name, f"{x:.5f}", f"{y:.5f}", f"{th:.5f}"])
+
+
+def _load(args):
+    scenario = load_scenario(resolve_scenario(args.scenario))
+    if getattr(args, "controller", None):
+        scenario.controller = args.controller
+    return scenario
+
+
+def cmd_run(args) -> int:
+    from .diagram import simulate
+    from .metrics import compute_metrics, format_metrics_table, write_metrics
+    from .plotting import animate_trajectories, plot_trajectories
+
+    scenario = _load(args)
+    path = resolve_scenario(args.scenario)
+    out = Path(args.out or f"out/{path.stem}_{scenario.controller}")
+    out.mkdir(parents=True, exist_ok=True)
+    result = simulate(scenario)
+    metrics = compute_metrics(result)
+    write_metrics(metrics, out / "metrics.json")
+    write_trajectories_csv(result, out / "trajectories.csv")
+    print(format_metrics_table(metrics))
+    written = [out / "metrics.json", out / "trajectories.csv",
+               plot_trajectories(result, out / "trajectories.png")]
+    if args.gif:
+        written.append(animate_trajectories(result, out / "trajectories.gif"))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_diagram(args) -> int:
+    from .diagram import build_diagram
+
+    scenario = _load(args)
+    text = build_diagram(scenario).diagram.GetGraphvizString()
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.out).write_text(text)
+        print(f"wrote {args.out}")
+    else:
+        print(text)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="homogame",
+        description="Homotopy-guided potential games for congestion-aware navigation (Drake).")
+    sub = parser.add_subparsers(dest="command", required=True)
+    scenario_help = (f"scenario YAML file, or the name of one in diagrams/ "
+                     f"(default: {DEFAULT_SCENARIO})")
+
+    run = sub.add_parser("run", help="simulate a scenario; print metrics, write metrics.json and plots")
+    run.add_argument("scenario", nargs="?", help=scenario_help)
+    run.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
+    run.add_argument("--out", help="output folder (default: out/<scenario>_<controller>)")
+    run.add_argument("--gif", action="store_true", help="also write an animated GIF")
+    run.set_defaults(func=cmd_run)
+
+    dia = sub.add_parser("diagram", help="write the Graphviz text of the scenario's Drake diagram")
+    dia.add_argument("scenario", nargs="?", help=scenario_help)
+    dia.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
+    dia.add_argument("--out", help="output file (default: print to stdout)")
+    dia.set_defaults(func=cmd_diagram)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except ScenarioError as exc:
+        print(f"homogame: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("homogame: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,329 @@
+"""Scenario configuration: typed dataclasses with the paper's defaults, YAML loading, validation.
+
+Every parameter of the paper (DESIGN.md section 4) lives here once. A scenario file that
+holds only an ``agents`` list is valid; every other section takes these defaults.
+
+Loading goes through ``pydrake.common.yaml.yaml_load_typed``. Before that, the raw YAML is
+walked against the schema so that a bad file gets a one-line error that names the field
+(``agents[1].stat``) and the value, instead of a traceback.
+"""
+
+
+import dataclasses as dc
+import math
+import typing
+from pathlib import Path
+from typing import List, Optional
+
+import yaml
+from pydrake.common.yaml import yaml_load_typed
+
+CONTROLLERS = ("baseline",)
+SOLVERS = ("snopt", "ipopt")
+
+
+class ScenarioError(ValueError):
+    """A scenario that cannot be run; the message is one line naming the field and value."""
+
+
+@dc.dataclass
+class ScriptedConfig:
+    """An "irrational" agent (DESIGN.md section 5): follows its waypoints, ignores everyone."""
+
+    waypoints: list[list[float]] = dc.field(default_factory=list)
+    speed: float = 0.4
+
+
+@dc.dataclass
+class AgentConfig:
+    """One agent: start pose [x, y, theta] and goal position [x, y]."""
+
+    name: str = ""
+    start: List[float] = dc.field(default_factory=list)
+    goal: List[float] = dc.field(default_factory=list)
+    scripted: Optional[ScriptedConfig] = None
+
+
+@dc.dataclass
+class LimitsConfig:
+    """Actuator bounds u_L <= u <= u_U of the unicycle (paper section V)."""
+
+    v_min: float = 0.0
+    v_max: float = 0.55
+    omega_min: float = -0.5
+    omega_max: float = 0.5
+
+
+@dc.dataclass
+class ControlConfig:
+    """Receding-horizon timing: step Delta, horizon T, reference speed v_ref.
+
+    v_ref is unstated in the paper; 0.5 m/s keeps the reference just inside v_max so the
+    tracking term never asks for more than the bounds allow.
+    """
+
+    dt: float = 0.1
+    horizon: int = 40
+    v_ref: float = 0.5
+
+
+@dc.dataclass
+class WeightsConfig:
+    """Cost weights of eq. (potential_nom): w_x, w_y, w_v, w_omega and terminal w_T.
+
+    The paper does not state w_T; we use w_T = w_x = 100 on the terminal position.
+    """
+
+    w_x: float = 100.0
+    w_y: float = 100.0
+    w_v: float = 1.0
+    w_omega: float = 30.0
+    w_terminal: float = 100.0
+
+
+@dc.dataclass
+class GameConfig:
+    """Solver settings of the potential-game OCP.
+
+    ``min_distance`` is the baseline game's pairwise separation (eq. potential_BASE).
+    SNOPT's tolerances are loosened from its defaults (DESIGN.md section 7: 5x faster).
+    """
+
+    solver: str = "snopt"
+    min_distance: float = 1.0
+    major_iterations_limit: int = 200
+    iterations_limit: int = 10000
+    major_optimality_tolerance: float = 1e-3
+    major_feasibility_tolerance: float = 1e-4
+    ipopt_max_iter: int = 500
+    ipopt_tol: float = 1e-4
+
+
+@dc.dataclass
+class SimulationConfig:
+    """Simulation and metric settings (DESIGN.md section 5: collision = centre distance < 2 r)."""
+
+    time_limit: float = 40.0
+    goal_tolerance: float = 0.15
+    robot_radius: float = 0.35
+    integrator_accuracy: float = 1e-6
+
+
+@dc.dataclass
+class Scenario:
+    """A whole scenario file."""
+
+    agents: List[AgentConfig] = dc.field(default_factory=list)
+    controller: str = "baseline"
+    control: ControlConfig = dc.field(default_factory=ControlConfig)
+    limits: LimitsConfig = dc.field(default_factory=LimitsConfig)
+    weights: WeightsConfig = dc.field(default_factory=WeightsConfig)
+    game: GameConfig = dc.field(default_factory=GameConfig)
+    simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
+
+    @property
+    def num_agents(self) -> int:
+        return len(self.agents)
+
+    @property
+    def agent_names(self) -> list[str]:
+        return [a.name for a in self.agents]
+
+
+# --------------------------------------------------------------------------------------
+# Schema walk: unknown keys and wrong shapes, with the field's path in the message.
+# --------------------------------------------------------------------------------------
+
+
+def _fmt(value) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _unwrap_optional(tp):
+    if typing.get_origin(tp) is typing.Union:
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if len(args) == 1:
+            return args[0], True
+    return tp, False
+
+
+def _check_schema(data, tp, path: str) -> None:
+    tp, optional = _unwrap_optional(tp)
+    if data is None:
+        if optional:
+            return
+        raise ScenarioError(f"{path}: a value is required, got null")
+    if dc.is_dataclass(tp):
+        if not isinstance(data, dict):
+            raise ScenarioError(f"{path or 'scenario'}: expected a mapping, got {_fmt(data)}")
+        hints = typing.get_type_hints(tp)
+        for key, value in data.items():
+            child = f"{path}.{key}" if path else str(key)
+            if key not in hints:
+                known = ", ".join(hints)
+                raise ScenarioError(f"{child}: unknown field {key!r} (known: {known})")
+            _check_schema(value, hints[key], child)
+        return
+    origin = typing.get_origin(tp)
+    if origin in (list, List):
+        if not isinstance(data, list):
+            raise ScenarioError(f"{path}: expected a list, got {_fmt(data)}")
+        (item_tp,) = typing.get_args(tp)
+        for n, item in enumerate(data):
+            _check_schema(item, item_tp, f"{path}[{n}]")
+        return
+    if tp is float:
+        if isinstance(data, bool) or not isinstance(data, (int, float)):
+            raise ScenarioError(f"{path}: expected a number, got {_fmt(data)}")
+        if not math.isfinite(data):
+            raise ScenarioError(f"{path}: must be finite, got {data}")
+        return
+    if tp is int:
+        if isinstance(data, bool) or not isinstance(data, int):
+            raise ScenarioError(f"{path}: expected an integer, got {_fmt(data)}")
+        return
+    if tp is str:
+        if not isinstance(data, str):
+            raise ScenarioError(f"{path}: expected a string, got {_fmt(data)}")
+        return
+    if tp is bool:
+        if not isinstance(data, bool):
+            raise ScenarioError(f"{path}: expected true or false, got {_fmt(data)}")
+        return
+
+
+# --------------------------------------------------------------------------------------
+# Semantic validation.
+# --------------------------------------------------------------------------------------
+
+
+def _require_positive(value, path: str) -> None:
+    if not value > 0:
+        raise ScenarioError(f"{path}: must be positive, got {value}")
+
+
+def validate_scenario(scenario: Scenario) -> Scenario:
+    """Check a loaded scenario; fill default agent names. Raises ScenarioError."""
+    agents = scenario.agents
+    if len(agents) < 2:
+        raise ScenarioError(f"agents: need at least 2 agents, got {len(agents)}")
+    for n, agent in enumerate(agents):
+        where = f"agents[{n}]"
+        if not agent.name:
+            agent.name = f"R{n + 1}"
+        if len(agent.start) != 3:
+            raise ScenarioError(f"{where}.start: expected [x, y, theta], got {_fmt(agent.start)}")
+        if len(agent.goal) != 2:
+            raise ScenarioError(f"{where}.goal: expected [x, y], got {_fmt(agent.goal)}")
+        for field in ("start", "goal"):
+            for m, v in enumerate(getattr(agent, field)):
+                if not math.isfinite(v):
+                    raise ScenarioError(f"{where}.{field}[{m}]: must be finite, got {v}")
+        if agent.scripted is not None:
+            script = agent.scripted
+            _require_positive(script.speed, f"{where}.scripted.speed")
+            if not script.waypoints:
+                raise ScenarioError(f"{where}.scripted.waypoints: need at least one waypoint")
+            for m, wp in enumerate(script.waypoints):
+                if len(wp) != 2 or not all(math.isfinite(c) for c in wp):
+                    raise ScenarioError(
+                        f"{where}.scripted.waypoints[{m}]: expected finite [x, y], got {_fmt(wp)}"
+                    )
+    names = [a.name for a in agents]
+    for n, name in enumerate(names):
+        if name in names[:n]:
+            raise ScenarioError(f"agents[{n}].name: duplicate name {name!r}")
+
+    sim = scenario.simulation
+    for field in ("time_limit", "goal_tolerance", "robot_radius", "integrator_accuracy"):
+        _require_positive(getattr(sim, field), f"simulation.{field}")
+    ctrl = scenario.control
+    for field in ("dt", "horizon", "v_ref"):
+        _require_positive(getattr(ctrl, field), f"control.{field}")
+    lim = scenario.limits
+    _require_positive(lim.v_max, "limits.v_max")
+    if lim.v_min > lim.v_max:
+        raise ScenarioError(f"limits.v_min: {lim.v_min} is above limits.v_max {lim.v_max}")
+    if lim.omega_min > lim.omega_max:
+        raise ScenarioError(
+            f"limits.omega_min: {lim.omega_min} is above limits.omega_max {lim.omega_max}"
+        )
+    if ctrl.v_ref > lim.v_max:
+        raise ScenarioError(f"control.v_ref: {ctrl.v_ref} is above limits.v_max {lim.v_max}")
+    for field in dc.fields(WeightsConfig):
+        value = getattr(scenario.weights, field.name)
+        if value < 0:
+            raise ScenarioError(f"weights.{field.name}: must be non-negative, got {value}")
+    game = scenario.game
+    if game.solver not in SOLVERS:
+        raise ScenarioError(f"game.solver: unknown solver {game.solver!r} (choose from {', '.join(SOLVERS)})")
+    for field in ("min_distance", "major_iterations_limit", "iterations_limit",
+                  "major_optimality_tolerance", "major_feasibility_tolerance",
+                  "ipopt_max_iter", "ipopt_tol"):
+        _require_positive(getattr(game, field), f"game.{field}")
+    if scenario.controller not in CONTROLLERS:
+        raise ScenarioError(
+            f"controller: unknown controller {scenario.controller!r} (choose from {', '.join(CONTROLLERS)})"
+        )
+
+    # Starts must be clear of each other, and goals of each other (2 x robot radius), else the
+    # run begins or ends in a collision. A goal at another agent's start is allowed (a swap).
+    clearance = 2.0 * sim.robot_radius
+    for field, coords in (("start", lambda a: a.start[:2]), ("goal", lambda a: a.goal)):
+        for n, agent in enumerate(agents):
+            for m in range(n):
+                d = math.dist(coords(agent), coords(agents[m]))
+                if d < clearance:
+                    raise ScenarioError(
+                        f"agents[{n}].{field}: {_fmt(list(coords(agent)))} is {d:.2f} m from "
+                        f"agents[{m}].{field}, closer than 2 x robot_radius = {clearance:.2f} m"
+                    )
+    for n, agent in enumerate(agents):
+        if agent.scripted is None and math.dist(agent.start[:2], agent.goal) <= sim.goal_tolerance:
+            raise ScenarioError(
+                f"agents[{n}].goal: {_fmt(agent.goal)} equals its start {_fmt(agent.start[:2])}"
+            )
+    return scenario
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
+    """Parse, check and load a scenario from YAML text. Raises ScenarioError."""
+    try:
+        raw = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or _one_line(exc)
+        raise ScenarioError(f"{source}: malformed YAML{where}: {problem}") from None
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{source}: expected a mapping at the top level, got {_fmt(raw)}")
+    _check_schema(raw, Scenario, "")
+    try:
+        scenario = yaml_load_typed(schema=Scenario, data=text)
+    except Exception as exc:  # the schema walk should have caught it; keep it one line
+        raise ScenarioError(f"{source}: {_one_line(exc)}") from None
+    return validate_scenario(scenario)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load and validate a scenario file. Raises ScenarioError with a one-line message."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ScenarioError(f"scenario: no such file {str(path)!r}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"scenario: cannot read {str(path)!r}: {_one_line(exc)}") from None
+    return load_scenario_text(text, source=str(path))
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """The scenario as YAML text (every field, defaults included)."""
+    return yaml.safe_dump(dc.asdict(scenario), sort_keys=False)

@@ -1,0 +1,149 @@
+"""Scenario -> Drake Diagram, and simulation. The one place that wires ports.
+
+    robots' ``state`` ──► joint_state_mux ──► controller ``joint_state``
+    controller ``command`` ──► command_demux ──► each robot's ``command``
+                                 (a scripted agent's robot takes its ScriptedAgent's command)
+    joint state, commands, controller diagnostics ──► VectorLogSinks at dt
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+from typing import Optional
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
+from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
+
+from .config import Scenario
+from .dynamics import INPUT_SIZE, STATE_SIZE
+from .game.baseline import BaselineGame
+from .systems import PotentialGameMpc, ScriptedAgent, UnicycleRobot
+
+CONTROLLER_NAME = "controller"
+
+
+def make_game(scenario: Scenario):
+    """The game object of the scenario's controller."""
+    factories = {"baseline": BaselineGame}
+    return factories[scenario.controller](scenario)
+
+
+def make_controller_system(scenario: Scenario):
+    """The controller LeafSystem for ``scenario.controller``; ports joint_state -> command."""
+    return PotentialGameMpc(make_game(scenario), scenario.limits, scenario.control.dt)
+
+
+@dc.dataclass
+class DiagramHandles:
+    """The systems of a built diagram that a caller reads after simulating."""
+
+    diagram: Diagram
+    controller: object
+    robots: list
+    state_logger: object
+    command_logger: object
+    diagnostics_logger: object
+
+
+def build_diagram(scenario: Scenario, controller=None) -> DiagramHandles:
+    """Wire robots, scripted agents, the controller and loggers for ``scenario``."""
+    N, dt = scenario.num_agents, scenario.control.dt
+    builder = DiagramBuilder()
+    controller = builder.AddNamedSystem(
+        CONTROLLER_NAME, controller if controller is not None else make_controller_system(scenario))
+    mux = builder.AddNamedSystem("joint_state_mux", Multiplexer([STATE_SIZE] * N))
+    demux = builder.AddNamedSystem("command_demux", Demultiplexer([INPUT_SIZE] * N))
+    builder.Connect(controller.GetOutputPort("command"), demux.get_input_port(0))
+    builder.Connect(mux.get_output_port(0), controller.GetInputPort("joint_state"))
+    robots = []
+    for n, agent in enumerate(scenario.agents):
+        robot = builder.AddNamedSystem(agent.name, UnicycleRobot(agent.start))
+        robots.append(robot)
+        builder.Connect(robot.GetOutputPort("state"), mux.get_input_port(n))
+        if agent.scripted is not None:
+            script = builder.AddNamedSystem(
+                f"{agent.name}_script", ScriptedAgent(agent.scripted, scenario.limits, dt))
+            builder.Connect(robot.GetOutputPort("state"), script.GetInputPort("state"))
+            builder.Connect(script.GetOutputPort("command"), robot.GetInputPort("command"))
+        else:
+            builder.Connect(demux.get_output_port(n), robot.GetInputPort("command"))
+    state_logger = LogVectorOutput(mux.get_output_port(0), builder, dt)
+    state_logger.set_name("state_logger")
+    command_logger = LogVectorOutput(controller.GetOutputPort("command"), builder, dt)
+    command_logger.set_name("command_logger")
+    diagnostics_logger = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, dt)
+    diagnostics_logger.set_name("diagnostics_logger")
+    diagram = builder.Build()
+    diagram.set_name(f"homogame_{scenario.controller}")
+    return DiagramHandles(diagram, controller, robots, state_logger, command_logger,
+                          diagnostics_logger)
+
+
+@dc.dataclass
+class SimulationResult:
+    """Trajectories, commands and per-tick controller diagnostics of one run."""
+
+    scenario: Scenario
+    controller: str
+    times: np.ndarray         # (S,)
+    states: np.ndarray        # (S, N, 3)
+    command_times: np.ndarray  # (C,)
+    commands: np.ndarray      # (C, N, 2): what the controller output (scripted agents ignore it)
+    diagnostics: dict         # field -> (C,) per tick
+    wall_time: float
+    sim_time: float
+
+
+def goals_reached(scenario: Scenario, joint_state: np.ndarray) -> bool:
+    """Every non-scripted agent within goal tolerance."""
+    tol = scenario.simulation.goal_tolerance
+    for n, agent in enumerate(scenario.agents):
+        if agent.scripted is None and np.hypot(*(joint_state[3 * n:3 * n + 2] - agent.goal)) > tol:
+            return False
+    return True
+
+
+def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None) -> SimulationResult:
+    """Advance the Simulator until every agent is at its goal or the time limit passes."""
+    handles = handles or build_diagram(scenario)
+    diagram = handles.diagram
+    simulator = Simulator(diagram)
+    simulator.get_mutable_integrator().set_target_accuracy(scenario.simulation.integrator_accuracy)
+    mux = diagram.GetSubsystemByName("joint_state_mux")
+
+    def monitor(root_context):
+        x = mux.get_output_port(0).Eval(mux.GetMyContextFromRoot(root_context))
+        if goals_reached(scenario, x):
+            return EventStatus.ReachedTermination(diagram, "all agents reached their goals")
+        return EventStatus.DidNothing()
+
+    simulator.set_monitor(monitor)
+    start = time.perf_counter()
+    simulator.Initialize()
+    simulator.AdvanceTo(scenario.simulation.time_limit)
+    wall = time.perf_counter() - start
+    context = simulator.get_context()
+    N = scenario.num_agents
+
+    def log(logger):
+        data = logger.FindLog(context)
+        return data.sample_times().copy(), data.data().T.copy()
+
+    times, states = log(handles.state_logger)
+    # The last instant, if the loggers' period did not land on it.
+    final = mux.get_output_port(0).Eval(mux.GetMyContextFromRoot(context))
+    if len(times) == 0 or context.get_time() > times[-1] + 1e-9:
+        times = np.append(times, context.get_time())
+        states = np.vstack([states, final]) if len(states) else final[None]
+    ctimes, commands = log(handles.command_logger)
+    _, diag = log(handles.diagnostics_logger)
+    fields = handles.controller.diagnostic_fields
+    return SimulationResult(
+        scenario=scenario, controller=scenario.controller, times=times,
+        states=states.reshape(len(times), N, STATE_SIZE), command_times=ctimes,
+        commands=commands.reshape(len(ctimes), N, INPUT_SIZE),
+        diagnostics={f: diag[:, m] for m, f in enumerate(fields)},
+        wall_time=wall, sim_time=float(context.get_time()))

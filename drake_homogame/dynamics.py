@@ -1,0 +1,96 @@
+"""The unicycle model, defined once (paper section V, eq. dynamics).
+
+Continuous time:  x' = v cos(theta),  y' = v sin(theta),  theta' = omega.
+
+The plant (``UnicycleRobot``) integrates ``unicycle_derivatives``. Every OCP uses
+``unicycle_step``: the exact flow of the same ODE over one step Delta with the control held
+constant (zero-order hold), so a plan rolled through the Simulator lands on the OCP's
+predicted states (up to integrator accuracy):
+
+    x+ = x + v Delta sinc(a) cos(theta + a),   y+ = y + v Delta sinc(a) sin(theta + a),
+    theta+ = theta + omega Delta,              a = omega Delta / 2,  sinc(a) = sin(a)/a.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+STATE_SIZE = 3  # [x, y, theta]
+INPUT_SIZE = 2  # [v, omega]
+
+_SERIES_LIMIT = 1e-3
+
+
+def unicycle_derivatives(state: np.ndarray, command: np.ndarray) -> np.ndarray:
+    """Time derivative [x', y', theta'] of one unicycle."""
+    theta = state[2]
+    v, omega = command[0], command[1]
+    return np.array([v * np.cos(theta), v * np.sin(theta), omega])
+
+
+def _sinc_and_derivative(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """sin(a)/a and its derivative, with a Taylor series near a = 0."""
+    a = np.asarray(a, dtype=float)
+    small = np.abs(a) < _SERIES_LIMIT
+    safe = np.where(small, 1.0, a)
+    a2 = a * a
+    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
+    ds = np.where(small, -a / 3.0 + a * a2 / 30.0,
+                  (safe * np.cos(safe) - np.sin(safe)) / (safe * safe))
+    return s, ds
+
+
+def unicycle_step(states: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
+    """Exact zero-order-hold step of ``unicycle_derivatives``; arrays of shape (..., 3), (..., 2)."""
+    return unicycle_step_with_jacobians(states, commands, dt)[0]
+
+
+def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: float):
+    """Next states and the Jacobians d(next)/d(state) (..., 3, 3) and d(next)/d(command) (..., 3, 2)."""
+    states = np.asarray(states, dtype=float)
+    commands = np.asarray(commands, dtype=float)
+    theta = states[..., 2]
+    v = commands[..., 0]
+    omega = commands[..., 1]
+    a = 0.5 * omega * dt
+    s, ds = _sinc_and_derivative(a)
+    phi = theta + a
+    c, sn = np.cos(phi), np.sin(phi)
+    dist = v * dt * s
+
+    nxt = np.empty(np.broadcast_shapes(states.shape, commands.shape[:-1] + (3,)))
+    nxt[..., 0] = states[..., 0] + dist * c
+    nxt[..., 1] = states[..., 1] + dist * sn
+    nxt[..., 2] = theta + omega * dt
+
+    shape = nxt.shape[:-1]
+    jx = np.zeros(shape + (3, 3))
+    jx[..., 0, 0] = 1.0
+    jx[..., 1, 1] = 1.0
+    jx[..., 2, 2] = 1.0
+    jx[..., 0, 2] = -dist * sn
+    jx[..., 1, 2] = dist * c
+
+    ju = np.zeros(shape + (3, 2))
+    ju[..., 0, 0] = dt * s * c
+    ju[..., 1, 0] = dt * s * sn
+    # d/domega: a = omega dt / 2, so da/domega = dt / 2.
+    dd_domega = v * dt * ds * 0.5 * dt
+    ju[..., 0, 1] = dd_domega * c - dist * sn * 0.5 * dt
+    ju[..., 1, 1] = dd_domega * sn + dist * c * 0.5 * dt
+    ju[..., 2, 1] = dt
+    return nxt, jx, ju
+
+
+def rollout(state0: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
+    """States x_0..x_T of one unicycle under commands u_0..u_{T-1} (shape (T, 2))."""
+    states = np.empty((len(commands) + 1, STATE_SIZE))
+    states[0] = state0
+    for k, u in enumerate(commands):
+        states[k + 1] = unicycle_step(states[k], u, dt)
+    return states
+
+
+def wrap_angle(angle):
+    """Angle wrapped to (-pi, pi]."""
+    return np.arctan2(np.sin(angle), np.cos(angle))

@@ -1,0 +1,322 @@
+"""The N-player potential-game OCP (paper eqs. potential_nom / potential_BASE) in MathematicalProgram.
+
+Decision variables per agent i: states x^i_0..x^i_T and controls u^i_0..u^i_{T-1}
+(multiple shooting). The potential Phi = sum_i J^i is quadratic and enters as one
+``QuadraticCost`` per agent; the dynamics h = 0 (``dynamics.unicycle_step``) and the coupling
+constraints are numpy callbacks over the whole horizon with analytic Jacobians and declared
+sparsity (DESIGN.md section 7). The program is built once per problem size; each tick only the
+initial state bounds, the cost coefficients and the references inside the callbacks change.
+
+Coupling constraints, for k = 1..T (x_0 is fixed, so a constraint at k = 0 could only make an
+already-violated start infeasible):
+
+* ``"distance"`` (baseline, eq. potential_BASE): ||p^i_k - p^j_k||^2 >= d_min^2 for i < j.
+* ``"homotopy"`` (eq. potential_nom, g_h^{ij}): for every ordered pair i != j,
+  A = (p^j_k - tau^i_k) / (||p^j_k - tau^i_k|| + eps),  g = A.(p^i_k - p^j_k) + beta_o r_o A.A <= 0,
+  which is (A)^T x^i_k - b^{ij}_k with b = A^T (x^j_k - beta_o r_o A).
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import time
+from typing import Callable, Optional
+
+import numpy as np
+from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
+from pydrake.solvers import (
+    IpoptSolver,
+    MathematicalProgram,
+    SnoptSolver,
+    SolutionResult,
+    SolverOptions,
+)
+
+from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
+from ..dynamics import INPUT_SIZE, STATE_SIZE, unicycle_step, unicycle_step_with_jacobians
+
+COUPLINGS = ("distance", "homotopy")
+
+
+@dc.dataclass(frozen=True)
+class OcpSolution:
+    """One solve: states (N, T+1, 3), controls (N, T, 2), potential value and solver status."""
+
+    success: bool
+    status: int
+    cost: float
+    states: np.ndarray
+    commands: np.ndarray
+    solve_time: float
+    solver: str
+
+
+def _is_identity(m: np.ndarray) -> bool:
+    return m.shape[0] == m.shape[1] and np.count_nonzero(m) == m.shape[0] and bool(
+        np.all(m.diagonal() == 1.0))
+
+
+def _numpy_constraint(value_and_jacobian: Callable, n_out: int, n_in: int,
+                      rows: np.ndarray, cols: np.ndarray) -> Callable:
+    """Wrap value_and_jacobian(z) -> (values, jacobian entries at (rows, cols)) for Drake.
+
+    Drake passes doubles or AutoDiffXd; for AutoDiff we chain our analytic Jacobian with the
+    incoming gradient (the identity, for the solvers used here).
+    """
+    jac = np.zeros((n_out, n_in))
+
+    def evaluate(z):
+        if z.dtype != object:
+            return value_and_jacobian(np.asarray(z, dtype=float))[0]
+        zv = ExtractValue(z).reshape(-1)
+        dz = ExtractGradient(z)
+        values, entries = value_and_jacobian(zv)
+        jac[rows, cols] = entries
+        grad = jac if _is_identity(dz) else jac @ dz
+        return InitializeAutoDiff(values, grad).reshape(-1)
+
+    return evaluate
+
+
+def _dynamics_callback(horizon: int, dt: float):
+    """Residuals x_{k+1} - f(x_k, u_k), k = 0..T-1, over z = [x_0..x_T, u_0..u_{T-1}]."""
+    T = horizon
+    nx = STATE_SIZE * (T + 1)
+    n_in = nx + INPUT_SIZE * T
+    rows, cols = [], []
+    for k in range(T):
+        for r in range(3):
+            row = 3 * k + r
+            rows.append(row); cols.append(3 * (k + 1) + r)          # +I on x_{k+1}
+            for c in range(3):
+                rows.append(row); cols.append(3 * k + c)            # -df/dx on x_k
+            for c in range(2):
+                rows.append(row); cols.append(nx + 2 * k + c)       # -df/du on u_k
+    rows = np.array(rows); cols = np.array(cols)
+
+    def value_and_jacobian(z):
+        X = z[:nx].reshape(T + 1, 3)
+        U = z[nx:].reshape(T, 2)
+        nxt, jx, ju = unicycle_step_with_jacobians(X[:-1], U, dt)
+        residual = (X[1:] - nxt).reshape(-1)
+        entries = np.empty((T, 3, 6))
+        entries[:, :, 0] = 1.0
+        entries[:, :, 1:4] = -jx
+        entries[:, :, 4:6] = -ju
+        return residual, entries.reshape(-1)
+
+    return _numpy_constraint(value_and_jacobian, 3 * T, n_in, rows, cols), rows, cols
+
+
+def _pair_pattern(horizon: int):
+    """Sparsity of a per-k pair constraint over z = [p^i_1..p^i_T, p^j_1..p^j_T]."""
+    T = horizon
+    k = np.repeat(np.arange(T), 4)
+    offs = np.tile(np.array([0, 1, 2 * T, 2 * T + 1]), T)
+    return k, 2 * k + offs
+
+
+def _distance_callback(horizon: int):
+    """||p^i_k - p^j_k||^2 for k = 1..T (eq. potential_BASE, g_b)."""
+    T = horizon
+    rows, cols = _pair_pattern(T)
+
+    def value_and_jacobian(z):
+        pi = z[:2 * T].reshape(T, 2)
+        pj = z[2 * T:].reshape(T, 2)
+        e = pi - pj
+        entries = np.concatenate([2 * e, -2 * e], axis=1)
+        return np.einsum("ij,ij->i", e, e), entries.reshape(-1)
+
+    return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
+
+
+def homotopy_constraint_values(p_i: np.ndarray, p_j: np.ndarray, tau_i: np.ndarray,
+                               beta_r: float, eps: float):
+    """g_h^{ij}_k for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j)."""
+    d = p_j - tau_i
+    n = np.linalg.norm(d, axis=1)
+    q = n + eps
+    a = d / q[:, None]
+    e = p_i - p_j
+    g = np.einsum("ij,ij->i", a, e) + beta_r * np.einsum("ij,ij->i", a, a)
+    # dA/dd = I/q - d d^T / (n q^2)  (symmetric); dg/dA = e + 2 beta_r A.
+    w = e + 2.0 * beta_r * a
+    n_safe = np.maximum(n, 1e-12)
+    dg_dd = w / q[:, None] - d * (np.einsum("ij,ij->i", d, w) / (n_safe * q * q))[:, None]
+    return g, a, -a + dg_dd
+
+
+def _homotopy_callback(horizon: int, tau_i: np.ndarray, beta_r: float, eps: float):
+    """g_h^{ij}_k <= 0, k = 1..T; ``tau_i`` (T, 2) is read at each call (updated in place)."""
+    T = horizon
+    rows, cols = _pair_pattern(T)
+
+    def value_and_jacobian(z):
+        g, dgi, dgj = homotopy_constraint_values(
+            z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2), tau_i, beta_r, eps)
+        return g, np.concatenate([dgi, dgj], axis=1).reshape(-1)
+
+    return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
+
+
+def agent_cost(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
+               weights: WeightsConfig) -> float:
+    """J^i of eq. individual_ocp: tracking of tau_0..tau_T, control effort, terminal cost."""
+    e = states[:, :2] - references
+    w = np.array([weights.w_x, weights.w_y])
+    tracking = float(np.sum(w * e[:-1] ** 2)) + weights.w_terminal * float(np.sum(e[-1] ** 2))
+    effort = float(np.sum(np.array([weights.w_v, weights.w_omega]) * commands ** 2))
+    return tracking + effort
+
+
+def potential(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
+              weights: WeightsConfig, switching_penalty: float = 0.0) -> float:
+    """Phi = sum_i J^i + lambda (eq. potential_nom); arrays (N, T+1, 3), (N, T, 2), (N, T+1, 2)."""
+    return sum(agent_cost(states[i], commands[i], references[i], weights)
+               for i in range(len(states))) + switching_penalty
+
+
+def guess_from_references(x_init: np.ndarray, references: np.ndarray, dt: float,
+                          limits: LimitsConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Initial guess (X, U) for one agent that drives along its references (no cold zeros)."""
+    T = len(references) - 1
+    X = np.empty((T + 1, 3))
+    U = np.zeros((T, 2))
+    X[0] = x_init
+    for k in range(T):
+        delta = references[k + 1] - X[k, :2]
+        dist = float(np.hypot(*delta))
+        if dist > 1e-6:
+            heading_err = np.arctan2(np.sin(np.arctan2(delta[1], delta[0]) - X[k, 2]),
+                                     np.cos(np.arctan2(delta[1], delta[0]) - X[k, 2]))
+            U[k, 1] = np.clip(heading_err / dt, limits.omega_min, limits.omega_max)
+            U[k, 0] = np.clip(dist / dt * max(np.cos(heading_err), 0.0), limits.v_min, limits.v_max)
+        X[k + 1] = unicycle_step(X[k], U[k], dt)
+    return X, U
+
+
+class PotentialGameOcp:
+    """The potential-game OCP for N agents, built once and re-solved each tick.
+
+    ``coupling`` is ``"distance"`` (baseline g_b) or ``"homotopy"`` (g_h, references needed
+    for every ordered pair). Call :meth:`solve` with the initial joint state, the references
+    tau (N, T+1, 2) and an initial guess.
+    """
+
+    def __init__(self, num_agents: int, control: ControlConfig, limits: LimitsConfig,
+                 weights: WeightsConfig, game: GameConfig, coupling: str = "distance",
+                 beta_r: float = 1.0, epsilon: float = 1e-6):
+        if coupling not in COUPLINGS:
+            raise ValueError(f"coupling: unknown {coupling!r} (choose from {COUPLINGS})")
+        self.num_agents = N = num_agents
+        self.horizon = T = control.horizon
+        self.dt = control.dt
+        self.weights = weights
+        self.limits = limits
+        self.coupling = coupling
+        prog = self.prog = MathematicalProgram()
+        self.X = [prog.NewContinuousVariables(T + 1, 3, f"x{i}") for i in range(N)]
+        self.U = [prog.NewContinuousVariables(T, 2, f"u{i}") for i in range(N)]
+        # Homotopy references of each agent at k = 1..T, updated in place each tick.
+        self._tau = np.zeros((N, T, 2))
+
+        self._init_bounds = []
+        self._tracking = []
+        for i in range(N):
+            self._init_bounds.append(prog.AddBoundingBoxConstraint(
+                np.zeros(3), np.zeros(3), self.X[i][0, :]))
+            prog.AddBoundingBoxConstraint(
+                np.tile([limits.v_min, limits.omega_min], T),
+                np.tile([limits.v_max, limits.omega_max], T), self.U[i].reshape(-1))
+            positions = self.X[i][:, :2].reshape(-1)
+            self._tracking.append(prog.AddQuadraticCost(
+                np.eye(2 * (T + 1)), np.zeros(2 * (T + 1)), 0.0, positions, is_convex=True))
+            effort = np.tile([2.0 * weights.w_v, 2.0 * weights.w_omega], T)
+            prog.AddQuadraticCost(np.diag(effort), np.zeros(2 * T), 0.0,
+                                  self.U[i].reshape(-1), is_convex=True)
+            fn, rows, cols = _dynamics_callback(T, self.dt)
+            z = np.concatenate([self.X[i].reshape(-1), self.U[i].reshape(-1)])
+            b = prog.AddConstraint(fn, np.zeros(3 * T), np.zeros(3 * T), z, f"dynamics_{i}")
+            b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
+
+        self.pairs = []
+        for i in range(N):
+            for j in range(N):
+                if i == j or (coupling == "distance" and j < i):
+                    continue
+                z = np.concatenate([self.X[i][1:, :2].reshape(-1), self.X[j][1:, :2].reshape(-1)])
+                if coupling == "distance":
+                    fn, rows, cols = _distance_callback(T)
+                    lb, ub = np.full(T, game.min_distance ** 2), np.full(T, np.inf)
+                else:
+                    fn, rows, cols = _homotopy_callback(T, self._tau[i], beta_r, epsilon)
+                    lb, ub = np.full(T, -np.inf), np.zeros(T)
+                b = prog.AddConstraint(fn, lb, ub, z, f"{coupling}_{i}_{j}")
+                b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
+                self.pairs.append((i, j))
+
+        # Index of every variable in the program's decision vector, for fast warm starts.
+        self._x_index = np.array([prog.FindDecisionVariableIndices(self.X[i].reshape(-1))
+                                  for i in range(N)]).reshape(N, T + 1, 3)
+        self._u_index = np.array([prog.FindDecisionVariableIndices(self.U[i].reshape(-1))
+                                  for i in range(N)]).reshape(N, T, 2)
+
+        self.solver_name = game.solver
+        self.options = SolverOptions()
+        if game.solver == "snopt":
+            self.solver = SnoptSolver()
+            sid = self.solver.solver_id()
+            self.options.SetOption(sid, "Major optimality tolerance", game.major_optimality_tolerance)
+            self.options.SetOption(sid, "Major feasibility tolerance", game.major_feasibility_tolerance)
+            self.options.SetOption(sid, "Major iterations limit", game.major_iterations_limit)
+            self.options.SetOption(sid, "Iterations limit", game.iterations_limit)
+        else:
+            self.solver = IpoptSolver()
+            sid = self.solver.solver_id()
+            self.options.SetOption(sid, "max_iter", game.ipopt_max_iter)
+            self.options.SetOption(sid, "tol", game.ipopt_tol)
+            self.options.SetOption(sid, "print_level", 0)
+        if not self.solver.available():
+            raise RuntimeError(f"game.solver: {game.solver!r} is not available in this pydrake build")
+
+    def _set_references(self, x_init: np.ndarray, references: np.ndarray) -> None:
+        T, w = self.horizon, self.weights
+        wk = np.tile([w.w_x, w.w_y], (T + 1, 1))
+        wk[-1] = w.w_terminal
+        for i in range(self.num_agents):
+            self._init_bounds[i].evaluator().set_bounds(x_init[i], x_init[i])
+            r = references[i]
+            diag = (2.0 * wk).reshape(-1)
+            self._tracking[i].evaluator().UpdateCoefficients(
+                np.diag(diag), (-2.0 * wk * r).reshape(-1), float(np.sum(wk * r * r)), True)
+        self._tau[:] = references[:, 1:, :]
+
+    def solve(self, x_init: np.ndarray, references: np.ndarray,
+              initial_states: np.ndarray, initial_commands: np.ndarray) -> OcpSolution:
+        """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2)."""
+        self._set_references(np.asarray(x_init, float), np.asarray(references, float))
+        guess = np.zeros(self.prog.num_vars())
+        guess[self._x_index] = initial_states
+        guess[self._u_index] = initial_commands
+        start = time.perf_counter()
+        try:
+            result = self.solver.Solve(self.prog, guess, self.options)
+        except Exception:  # a solver error is a failed solve, never a crash
+            elapsed = time.perf_counter() - start
+            return OcpSolution(False, int(SolutionResult.kSolverSpecificError), np.inf,
+                               np.asarray(initial_states), np.asarray(initial_commands),
+                               elapsed, self.solver_name)
+        elapsed = time.perf_counter() - start
+        z = result.GetSolution()
+        states, commands = z[self._x_index], z[self._u_index]
+        ok = bool(result.is_success()) and bool(np.all(np.isfinite(z)))
+        return OcpSolution(ok, int(result.get_solution_result()),
+                           float(result.get_optimal_cost()) if ok else np.inf,
+                           states, commands, elapsed, self.solver_name)
+
+    def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
+        """Joint initial guess from the references (see :func:`guess_from_references`)."""
+        pairs = [guess_from_references(x_init[i], references[i], self.dt, self.limits)
+                 for i in range(self.num_agents)]
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])

@@ -1,0 +1,101 @@
+"""Run metrics (DESIGN.md section 6): per agent reached / completion time / path length; over the
+run minimum and mean inter-agent distance, collisions, solver failures, success."""
+
+from __future__ import annotations
+
+import json
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+
+TIMING_FIELDS = ("planner_ms", "prefilter_ms", "game_ms", "total_ms")
+
+
+def _pair_distances(states: np.ndarray) -> np.ndarray:
+    """Centre distances (S, pairs) from states (S, N, 3)."""
+    pairs = list(combinations(range(states.shape[1]), 2))
+    if not pairs:
+        return np.zeros((len(states), 0))
+    return np.stack([np.linalg.norm(states[:, i, :2] - states[:, j, :2], axis=1)
+                     for i, j in pairs], axis=1)
+
+
+def count_collisions(states: np.ndarray, robot_radius: float) -> int:
+    """Number of times a pair of robots comes into contact (centre distance < 2 r)."""
+    inside = _pair_distances(states) < 2.0 * robot_radius
+    entering = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
+    return int(np.count_nonzero(entering))
+
+
+def _stats(values: np.ndarray) -> dict:
+    values = np.asarray(values, dtype=float)
+    if values.size == 0:
+        return {"mean": 0.0, "std": 0.0, "median": 0.0, "max": 0.0}
+    return {"mean": float(np.mean(values)), "std": float(np.std(values)),
+            "median": float(np.median(values)), "max": float(np.max(values))}
+
+
+def compute_metrics(result) -> dict:
+    """The metrics dictionary of a :class:`~drake_homogame.diagram.SimulationResult`."""
+    scenario = result.scenario
+    sim = scenario.simulation
+    times, states = result.times, result.states
+    agents = []
+    for n, agent in enumerate(scenario.agents):
+        dist = np.linalg.norm(states[:, n, :2] - np.asarray(agent.goal), axis=1)
+        hit = np.flatnonzero(dist <= sim.goal_tolerance)
+        reached = bool(hit.size)
+        end = int(hit[0]) if reached else len(times) - 1
+        path = float(np.sum(np.linalg.norm(np.diff(states[:end + 1, n, :2], axis=0), axis=1)))
+        agents.append({
+            "name": agent.name,
+            "scripted": agent.scripted is not None,
+            "reached": reached,
+            "completion_time": float(times[end]) if reached else None,
+            "path_length": path,
+        })
+    d = _pair_distances(states)
+    collisions = count_collisions(states, sim.robot_radius)
+    diag = result.diagnostics
+    failures = int(diag["failures"][-1]) if "failures" in diag and len(diag["failures"]) else 0
+    rational = [a for a in agents if not a["scripted"]]
+    metrics = {
+        "controller": result.controller,
+        "success": bool(all(a["reached"] for a in rational) and collisions == 0),
+        "collisions": collisions,
+        "solver_failures": failures,
+        "sim_time": float(result.sim_time),
+        "wall_time": float(result.wall_time),
+        "min_inter_agent_distance": float(d.min()) if d.size else None,
+        "mean_inter_agent_distance": float(d.mean()) if d.size else None,
+        "agents": agents,
+        "step_time_ms": {f.removesuffix("_ms"): _stats(diag[f]) for f in TIMING_FIELDS if f in diag},
+    }
+    if "class_switches" in diag and len(diag["class_switches"]):
+        metrics["class_switches"] = int(diag["class_switches"][-1])
+    return metrics
+
+
+def write_metrics(metrics: dict, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(metrics, indent=2) + "\n")
+
+
+def format_metrics_table(metrics: dict) -> str:
+    """A plain-text table of the per-agent metrics and the run summary."""
+    lines = [f"controller: {metrics['controller']}   success: {metrics['success']}   "
+             f"collisions: {metrics['collisions']}   solver failures: {metrics['solver_failures']}",
+             f"{'agent':<10}{'reached':>9}{'time [s]':>11}{'path [m]':>11}"]
+    for a in metrics["agents"]:
+        t = f"{a['completion_time']:.2f}" if a["completion_time"] is not None else "-"
+        tag = " (scripted)" if a["scripted"] else ""
+        lines.append(f"{a['name']:<10}{str(a['reached']):>9}{t:>11}{a['path_length']:>11.2f}{tag}")
+    mind, meand = metrics["min_inter_agent_distance"], metrics["mean_inter_agent_distance"]
+    lines.append(f"inter-agent distance: min {mind:.2f} m, mean {meand:.2f} m   "
+                 f"sim time {metrics['sim_time']:.1f} s (wall {metrics['wall_time']:.1f} s)")
+    for stage, s in metrics["step_time_ms"].items():
+        lines.append(f"step time {stage:<10} mean {s['mean']:7.1f} ms  std {s['std']:6.1f}  "
+                     f"median {s['median']:7.1f}  max {s['max']:7.1f}")
+    if "class_switches" in metrics:
+        lines.append(f"class switches: {metrics['class_switches']}")
+    return "\n".join(lines)

@@ -1,0 +1,98 @@
+"""Offline plots (matplotlib, Agg backend): trajectories PNG and an animated GIF."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.animation import FuncAnimation, PillowWriter  # noqa: E402
+from matplotlib.patches import Circle  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+DISC_PERIOD = 2.0  # s between the robot discs drawn along each trajectory
+
+
+def _colors(n: int):
+    cmap = plt.get_cmap("tab10")
+    return [cmap(i % 10) for i in range(n)]
+
+
+def _setup_axes(ax, scenario, states):
+    pts = np.concatenate([states[:, :, :2].reshape(-1, 2),
+                          np.array([a.goal for a in scenario.agents])])
+    lo, hi = pts.min(axis=0) - 1.0, pts.max(axis=0) + 1.0
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.grid(True, alpha=0.3)
+
+
+def draw_trajectories(ax, result, title: str | None = None) -> None:
+    """Trajectories with start (square), goal (star) and robot discs every DISC_PERIOD seconds."""
+    scenario = result.scenario
+    r = scenario.simulation.robot_radius
+    times, states = result.times, result.states
+    _setup_axes(ax, scenario, states)
+    step = max(1, int(round(DISC_PERIOD / max(np.median(np.diff(times)), 1e-9)))) if len(times) > 1 else 1
+    for n, (agent, color) in enumerate(zip(scenario.agents, _colors(scenario.num_agents))):
+        xy = states[:, n, :2]
+        style = "--" if agent.scripted is not None else "-"
+        label = agent.name + (" (scripted)" if agent.scripted is not None else "")
+        ax.plot(xy[:, 0], xy[:, 1], style, color=color, lw=1.8, label=label)
+        ax.plot(*agent.start[:2], "s", color=color, ms=8)
+        ax.plot(*agent.goal, "*", color=color, ms=14, mec="k")
+        for k in range(0, len(times), step):
+            alpha = 0.15 + 0.6 * k / max(len(times) - 1, 1)
+            ax.add_patch(Circle(xy[k], r, fc=color, ec="k", lw=0.5, alpha=alpha))
+            ax.annotate(f"{times[k]:.0f}", xy[k], fontsize=6, ha="center", va="center")
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"{result.controller}: trajectories (discs every {DISC_PERIOD:.0f} s)")
+
+
+def plot_trajectories(result, path: str | Path) -> Path:
+    """Write the trajectory figure of one run as a PNG."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    draw_trajectories(ax, result)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
+def animate_trajectories(result, path: str | Path, fps: int = 10, max_frames: int = 120) -> Path:
+    """Write an animated GIF of the run (one frame per logged sample, at most ``max_frames``)."""
+    scenario = result.scenario
+    r = scenario.simulation.robot_radius
+    times, states = result.times, result.states
+    frames = np.unique(np.linspace(0, len(times) - 1, min(len(times), max_frames)).astype(int))
+    fig, ax = plt.subplots(figsize=(5, 5), dpi=80)
+    _setup_axes(ax, scenario, states)
+    colors = _colors(scenario.num_agents)
+    lines, discs = [], []
+    for n, (agent, color) in enumerate(zip(scenario.agents, colors)):
+        ax.plot(*agent.goal, "*", color=color, ms=14, mec="k")
+        (line,) = ax.plot([], [], "-", color=color, lw=1.5, label=agent.name)
+        disc = Circle(states[0, n, :2], r, fc=color, ec="k", alpha=0.7)
+        ax.add_patch(disc)
+        lines.append(line)
+        discs.append(disc)
+    title = ax.set_title("")
+    ax.legend(loc="upper right", fontsize=8)
+
+    def update(k):
+        for n in range(scenario.num_agents):
+            lines[n].set_data(states[:k + 1, n, 0], states[:k + 1, n, 1])
+            discs[n].center = tuple(states[k, n, :2])
+        title.set_text(f"{result.controller}  t = {times[k]:.1f} s")
+        return lines + discs + [title]
+
+    anim = FuncAnimation(fig, update, frames=frames, blit=False)
+    anim.save(str(path), writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return Path(path)

@@ -1,0 +1,48 @@
+"""Time-indexed references along a path (DESIGN.md section 5).
+
+Step k of agent i's reference is the point v_ref * Delta * k further along its path than the
+agent's current progress (the arc length of its closest point on the path); past the goal
+the reference stays at the goal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def arc_lengths(path: np.ndarray) -> np.ndarray:
+    """Cumulative arc length at each vertex of a polyline (M, 2)."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    return np.concatenate(([0.0], np.cumsum(seg)))
+
+
+def path_progress(path: np.ndarray, point: np.ndarray) -> float:
+    """Arc length of the point of the polyline closest to ``point``."""
+    path = np.asarray(path, dtype=float)
+    if len(path) == 1:
+        return 0.0
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    seg = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
+    s = arc_lengths(path)
+    return float(s[seg] + t[seg] * np.sqrt(denom[seg]))
+
+
+def points_at_arc_length(path: np.ndarray, s_query: np.ndarray) -> np.ndarray:
+    """Points of the polyline at arc lengths ``s_query`` (clamped to [0, length])."""
+    path = np.asarray(path, dtype=float)
+    s = arc_lengths(path)
+    s_query = np.clip(np.asarray(s_query, dtype=float), 0.0, s[-1])
+    x = np.interp(s_query, s, path[:, 0])
+    y = np.interp(s_query, s, path[:, 1])
+    return np.stack([x, y], axis=-1)
+
+
+def time_indexed_reference(path: np.ndarray, position: np.ndarray, v_ref: float,
+                           dt: float, horizon: int) -> np.ndarray:
+    """References tau_0..tau_T (T+1, 2) from the agent's progress along ``path``."""
+    s0 = path_progress(path, np.asarray(position, dtype=float)[:2])
+    return points_at_arc_length(path, s0 + v_ref * dt * np.arange(horizon + 1))
