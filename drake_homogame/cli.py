@@ -84,6 +84,60 @@ def cmd_diagram(args) -> int:
     return 0
 
 
+def cmd_homotopy(args) -> int:
+    import json
+
+    import numpy as np
+
+    from .homotopy import homotopy_plan, plan_to_dict
+    from .homotopy.prefilter import prefilter_top_k, scoring_tables
+    from .plotting import plot_homotopy_paths, plot_joint_combinations
+
+    scenario = _load(args)
+    out = Path(args.out or f"out/{resolve_scenario(args.scenario).stem}_homotopy")
+    out.mkdir(parents=True, exist_ok=True)
+    c = scenario.control
+    positions = np.array([a.start[:2] for a in scenario.agents])
+    goals = np.array([a.goal for a in scenario.agents])
+    plan = homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    names = scenario.agent_names
+    (out / "paths.json").write_text(json.dumps(plan_to_dict(plan, names), indent=1) + "\n")
+    for i, paths in enumerate(plan.per_agent):
+        print(f"{names[i]}: {len(paths)} classes: " +
+              "; ".join(f"{p.signature(names)} {p.length:.2f} m" for p in paths))
+    print(f"|Pi_valid| = {plan.num_valid}; planner {plan.planner_ms:.1f} ms, "
+          f"prefilter {plan.prefilter_ms:.1f} ms")
+    for rank, cand in enumerate(plan.top, 1):
+        print(f"top {rank}: score {cand.score:.2f} {cand.signatures(names)}")
+    written = [out / "paths.json", plot_homotopy_paths(scenario, positions, plan, out / "classes.png")]
+    if plan.top:
+        tables = scoring_tables(plan.per_agent, scenario.prefilter, c.dt)
+        worst = prefilter_top_k(plan.per_agent, scenario.prefilter, c.dt, k=1, worst=True, tables=tables)
+        index = args.index if args.index is not None else scenario.prefilter.resample_points // 2
+        if not 0 <= index < scenario.prefilter.resample_points:
+            raise ScenarioError(f"--index: must be in 0..{scenario.prefilter.resample_points - 1}, got {index}")
+        written.append(plot_joint_combinations(
+            scenario, [plan.top[0], worst[0]], ["best-ranked", "worst-ranked"], tables.times,
+            index, c.dt, out / "ranking.png"))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_bench_planner(args) -> int:
+    from .benchmarks import bench_planner, format_planner_table, write_json
+
+    if args.trials < 1:
+        raise ScenarioError(f"--trials: must be positive, got {args.trials}")
+    if any(n < 2 for n in args.agents):
+        raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
+    result = bench_planner(args.agents, args.trials)
+    print(format_planner_table(result))
+    if args.json:
+        write_json(result, args.json)
+        print(f"wrote {args.json}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="homogame",
@@ -104,6 +158,18 @@ def build_parser() -> argparse.ArgumentParser:
     dia.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
     dia.add_argument("--out", help="output file (default: print to stdout)")
     dia.set_defaults(func=cmd_diagram)
+
+    hom = sub.add_parser("homotopy", help="plan homotopy classes at the scenario's start; draw them, write paths.json")
+    hom.add_argument("scenario", nargs="?", help=scenario_help)
+    hom.add_argument("--out", help="output folder (default: out/<scenario>_homotopy)")
+    hom.add_argument("--index", type=int, help="resample index s of the ranking figure (default P/2)")
+    hom.set_defaults(func=cmd_homotopy)
+
+    bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")
+    bp.add_argument("--agents", type=int, nargs="+", default=[3, 4, 5, 6])
+    bp.add_argument("--trials", type=int, default=100)
+    bp.add_argument("--json", help="also write the results as JSON")
+    bp.set_defaults(func=cmd_bench_planner)
     return parser
 
 

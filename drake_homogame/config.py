@@ -100,6 +100,35 @@ class GameConfig:
 
 
 @dc.dataclass
+class PlannerConfig:
+    """Homotopy planner (Algorithm 1); the paper leaves these unstated, our choices:
+
+    ``node_offset`` delta = 1.5 m (nodes beside each other agent), ``clearance`` r = 1.0 m
+    (the disk every path clears: the games' 1 m separation), ``spline_smoothing`` S_sp = RMS
+    deviation of the B-spline from the graph path [m], ``spline_degree`` D_sp = 3, and
+    ``max_path_edges`` bounding the path enumeration. Paths are discretized at v_ref * dt.
+    """
+
+    node_offset: float = 1.5
+    clearance: float = 1.0
+    spline_smoothing: float = 0.1
+    spline_degree: int = 3
+    max_path_edges: int = 6
+
+
+@dc.dataclass
+class PrefilterConfig:
+    """Heuristic prefilter (Algorithm 2): P, lambda_L, lambda_P, lambda_S, d_th, and K."""
+
+    resample_points: int = 40
+    lambda_length: float = 1.0
+    lambda_proximity: float = 2.0
+    lambda_smooth: float = 1.0
+    proximity_threshold: float = 1.5
+    top_k: int = 4
+
+
+@dc.dataclass
 class SimulationConfig:
     """Simulation and metric settings (DESIGN.md section 5: collision = centre distance < 2 r)."""
 
@@ -119,6 +148,8 @@ class Scenario:
     limits: LimitsConfig = dc.field(default_factory=LimitsConfig)
     weights: WeightsConfig = dc.field(default_factory=WeightsConfig)
     game: GameConfig = dc.field(default_factory=GameConfig)
+    planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
+    prefilter: PrefilterConfig = dc.field(default_factory=PrefilterConfig)
     simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
 
     @property
@@ -262,6 +293,23 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol"):
         _require_positive(getattr(game, field), f"game.{field}")
+    for field in ("node_offset", "clearance", "spline_degree", "max_path_edges"):
+        _require_positive(getattr(scenario.planner, field), f"planner.{field}")
+    if scenario.planner.spline_smoothing < 0:
+        raise ScenarioError(f"planner.spline_smoothing: must be non-negative, got {scenario.planner.spline_smoothing}")
+    if scenario.planner.node_offset <= scenario.planner.clearance:
+        raise ScenarioError(f"planner.node_offset: {scenario.planner.node_offset} must exceed "
+                            f"planner.clearance {scenario.planner.clearance}")
+    if not 1 <= scenario.planner.spline_degree <= 5:
+        raise ScenarioError(f"planner.spline_degree: must be 1..5, got {scenario.planner.spline_degree}")
+    pre = scenario.prefilter
+    for field in ("resample_points", "proximity_threshold", "top_k"):
+        _require_positive(getattr(pre, field), f"prefilter.{field}")
+    if pre.resample_points < 2:
+        raise ScenarioError(f"prefilter.resample_points: need at least 2, got {pre.resample_points}")
+    for field in ("lambda_length", "lambda_proximity", "lambda_smooth"):
+        if getattr(pre, field) < 0:
+            raise ScenarioError(f"prefilter.{field}: must be non-negative, got {getattr(pre, field)}")
     if scenario.controller not in CONTROLLERS:
         raise ScenarioError(
             f"controller: unknown controller {scenario.controller!r} (choose from {', '.join(CONTROLLERS)})"

@@ -96,3 +96,68 @@ def animate_trajectories(result, path: str | Path, fps: int = 10, max_frames: in
     anim.save(str(path), writer=PillowWriter(fps=fps))
     plt.close(fig)
     return Path(path)
+
+
+def _class_label(signature: dict) -> str:
+    return ", ".join(f"{k}:{v}" for k, v in signature.items()) or "-"
+
+
+def plot_homotopy_paths(scenario, positions, plan, path) -> Path:
+    """Each agent's class-representative paths among the others' disks (like the paper's Fig. 5e)."""
+    names = scenario.agent_names
+    N = scenario.num_agents
+    cols = min(N, 3)
+    rows = (N + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 5 * rows), squeeze=False)
+    r = scenario.planner.clearance
+    for i, ax in enumerate(axes.flat):
+        if i >= N:
+            ax.axis("off")
+            continue
+        for j in range(N):
+            if j != i:
+                ax.add_patch(Circle(positions[j], r, fc="0.85", ec="0.4"))
+                ax.annotate(names[j], positions[j], ha="center", va="center", fontsize=8)
+        cmap = plt.get_cmap("viridis")
+        paths = plan.per_agent[i]
+        for n, p in enumerate(paths):
+            ax.plot(p.points[:, 0], p.points[:, 1], color=cmap(n / max(len(paths) - 1, 1)),
+                    lw=1.5, label=f"{_class_label(p.signature(names))} ({p.length:.1f} m)")
+        ax.plot(*positions[i], "s", color="C3", ms=8)
+        ax.plot(*scenario.agents[i].goal, "*", color="C3", ms=14, mec="k")
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{names[i]}: {len(paths)} classes")
+        ax.legend(fontsize=6, loc="best")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_joint_combinations(scenario, candidates, titles, times, index: int, dt: float, path) -> Path:
+    """Joint combinations side by side with every agent's position at resample ``index``
+    (like the paper's Fig. 6), with d_th circles showing who counts as too close."""
+    from .homotopy.prefilter import resample_by_time
+
+    names = scenario.agent_names
+    d_th = scenario.prefilter.proximity_threshold
+    fig, axes = plt.subplots(1, len(candidates), figsize=(6 * len(candidates), 6), squeeze=False)
+    colors = _colors(scenario.num_agents)
+    for ax, cand, title in zip(axes.flat, candidates, titles):
+        for p in cand.paths:
+            c = colors[p.agent]
+            ax.plot(p.points[:, 0], p.points[:, 1], color=c, lw=1.5, label=names[p.agent])
+            at = resample_by_time(p.points, times[index:index + 1], dt)[0]
+            ax.plot(*at, "o", color=c, ms=9, mec="k")
+            ax.add_patch(Circle(at, d_th / 2, fc="none", ec=c, ls=":"))
+            ax.plot(*scenario.agents[p.agent].goal, "*", color=c, ms=12, mec="k")
+        ax.set_aspect("equal")
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        ax.set_title(f"{title}: score {cand.score:.2f} (proximity {cand.proximity:.2f}), "
+                     f"s = {index}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

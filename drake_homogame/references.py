@@ -12,8 +12,8 @@ import numpy as np
 
 def arc_lengths(path: np.ndarray) -> np.ndarray:
     """Cumulative arc length at each vertex of a polyline (M, 2)."""
-    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
-    return np.concatenate(([0.0], np.cumsum(seg)))
+    d = np.diff(path, axis=0)
+    return np.concatenate(([0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))))
 
 
 def path_progress(path: np.ndarray, point: np.ndarray) -> float:

@@ -1,0 +1,78 @@
+"""Benchmark commands that anyone can rerun; they print median and spread, never assert."""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+
+import numpy as np
+
+from .config import Scenario
+from .homotopy import homotopy_plan
+from .scenarios import random_agents
+
+
+def _stats(values) -> dict:
+    v = np.asarray(values, dtype=float)
+    return {"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
+            "p10": float(np.percentile(v, 10)), "p90": float(np.percentile(v, 90)),
+            "max": float(v.max())}
+
+
+def planning_configuration(num_agents: int, seed: int):
+    """Positions part-way through a seeded random crossing, and the goals.
+
+    Each agent is a fraction f ~ U(0, 0.5) (one f per trial) along its straight line, so the
+    planner sees the configurations a receding-horizon run meets: from the start to the
+    congested middle.
+    """
+    agents = random_agents(num_agents, seed)
+    starts = np.array([a.start[:2] for a in agents])
+    goals = np.array([a.goal for a in agents])
+    f = np.random.default_rng(seed + 10_000).uniform(0.0, 0.5)
+    return starts + f * (goals - starts), goals
+
+
+def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -> dict:
+    """Planner (Algorithm 1) and prefilter (Algorithm 2) time per planning call."""
+    s = scenario or Scenario()
+    step = s.control.v_ref * s.control.dt
+    out = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+           "python": platform.python_version(), "trials": trials, "rows": []}
+    warm_pos, warm_goals = planning_configuration(3, 0)
+    homotopy_plan(warm_pos, warm_goals, s.planner, s.prefilter, step, s.control.dt)
+    for n in agent_counts:
+        planner, prefilter, total, valid = [], [], [], []
+        for trial in range(trials):
+            pos, goals = planning_configuration(n, trial)
+            t0 = time.perf_counter()
+            plan = homotopy_plan(pos, goals, s.planner, s.prefilter, step, s.control.dt)
+            total.append(1e3 * (time.perf_counter() - t0))
+            planner.append(plan.planner_ms)
+            prefilter.append(plan.prefilter_ms)
+            valid.append(plan.num_valid)
+        out["rows"].append({"agents": n, "planner_ms": _stats(planner),
+                            "prefilter_ms": _stats(prefilter), "total_ms": _stats(total),
+                            "num_valid": _stats(valid)})
+    return out
+
+
+def format_planner_table(result: dict) -> str:
+    lines = [f"planner benchmark: {result['trials']} seeded scenarios per N, "
+             f"{result['machine']}, Python {result['python']}",
+             f"{'N':>3} | {'planner [ms] mean ± std':>24} | {'prefilter [ms] mean ± std':>26} | "
+             f"{'total median (p10-p90) [ms]':>28} | {'mean |Pi_valid|':>15}"]
+    for r in result["rows"]:
+        p, f, t = r["planner_ms"], r["prefilter_ms"], r["total_ms"]
+        lines.append(f"{r['agents']:>3} | {p['mean']:>11.2f} ± {p['std']:<10.2f} | "
+                     f"{f['mean']:>12.2f} ± {f['std']:<11.2f} | "
+                     f"{t['median']:>9.2f} ({t['p10']:.2f}-{t['p90']:.2f}){'':>8} | "
+                     f"{r['num_valid']['mean']:>15.0f}")
+    return "\n".join(lines)
+
+
+def write_json(result: dict, path) -> None:
+    with open(path, "w") as f:
+        json.dump(result, f, indent=2)
+        f.write("\n")

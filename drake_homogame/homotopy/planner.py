@@ -1,0 +1,348 @@
+"""The homotopy planner (paper Algorithm 1): per agent, one path per H-signature class.
+
+For agent i, the other agents are static disks of radius r at their current positions.
+
+* Step 4: nodes V^i = {start, goal}.
+* Step 5: for every other agent j, candidate nodes Q_{ij,L/R} = p_j +/- delta d_ij^perp, with
+  d_ij the unit vector from p_i to p_j; and, our addition, the same two nodes seen from the
+  goal (perpendicular to the direction from g_i to p_j). With the start-side nodes alone a
+  detour around the far side of j often cannot turn back to the goal without cutting j's
+  disk, and whole classes go missing.
+* Step 6: a node inside another agent k's disk is replaced by the midpoint of p_j and p_k
+  (Q_{ij,alt}) when that midpoint clears every disk (the gap between j and k is at least 2r);
+  otherwise j and k form a composite obstacle and no edge may pass between them.
+* Steps 7-8: an edge joins two nodes when the segment clears every disk by r (and crosses no
+  composite pair).
+* Steps 9-12: bounded enumeration of start -> goal paths, grouped by H-signature, shortest per
+  class; a class whose shortest path loops fully around an obstacle (swept angle >= 2 pi) is
+  dropped, so per obstacle there are the straight class and the other side. Done as one shortest-path search over (node, partial class) states, so every class
+  reachable within ``max_path_edges`` edges gets its shortest path without listing all paths:
+  the class of a partial path start -> ... -> v is its winding relative to the segment
+  start -> v, and an edge u -> v adds the winding of the triangle (start, u, v).
+* Steps 13-15: B-spline smoothing (scipy ``splprep``, degree D_sp, smoothing S_sp) and
+  discretization along arc length at v_ref * dt. A smoothed path that would enter a disk or
+  change class is smoothed less, and in the end replaced by the polyline itself.
+* Step 18: the joint set is the Cartesian product of the per-agent sets; it is never built
+  here (see ``prefilter``).
+
+A disk closer than 2r to agent i's own start or goal shrinks to half that distance, so an
+agent next to another (mid-crossing, or beside one parked at its goal) can still leave
+sideways; the game's constraints, not the planner, keep the real separation.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+import math
+from typing import Sequence
+
+import numpy as np
+from scipy.interpolate import BSpline, splprep
+
+from ..config import PlannerConfig
+from ..references import arc_lengths, points_at_arc_length
+
+
+from .signatures import NAMES, segment_angles, swept_angles, winding_codes
+
+NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to start or goal
+
+
+@dc.dataclass(frozen=True, eq=False)
+class HomotopyPath:
+    """One class-representative path of agent ``agent``: discretized points (read-only), the
+    graph polyline it came from, and its H-signature codes w.r.t. ``others`` (agent indices)."""
+
+    def __deepcopy__(self, memo):  # immutable: Drake's Value clones share it
+        return self
+
+    agent: int
+    others: tuple
+    codes: tuple
+    points: np.ndarray
+    polyline: np.ndarray
+    length: float
+    clear: bool = True      # False only for the straight-line fallback when no class was found
+
+    def signature(self, names: Sequence[str]) -> dict:
+        """{other agent's name: "CW" | "CCW" | "S"}."""
+        return {names[j]: NAMES[c] for j, c in zip(self.others, self.codes)}
+
+
+def _readonly(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float)
+    a.setflags(write=False)
+    return a
+
+
+def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Distance from each segment (..., 2) a -> b to each point c (n, 2): (..., n)."""
+    ab = (b - a)[..., None, :]
+    ac = a[..., None, :] - c
+    denom = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
+    t = np.clip(-np.sum(ac * ab, axis=-1) / denom, 0.0, 1.0)
+    closest = ac + t[..., None] * ab
+    return np.linalg.norm(closest, axis=-1)
+
+
+def _segments_cross(a, b, c, d) -> np.ndarray:
+    """Whether segments a -> b (..., 2) properly cross segment c -> d (2,)."""
+    def orient(p, q, r):
+        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
+    o1, o2 = orient(a, b, c), orient(a, b, d)
+    o3, o4 = orient(c, d, a), orient(c, d, b)
+    return (o1 * o2 < 0) & (o3 * o4 < 0)
+
+
+@dc.dataclass(frozen=True)
+class AgentGraph:
+    """G^i = (V^i, E^i) of Algorithm 1, with what was decided while building it."""
+
+    nodes: np.ndarray       # (V, 2): start, goal, then the sampled nodes
+    labels: tuple           # per node: "start", "goal", "Q_{j}L", "Q_{j}R", "alt_{j}_{k}"
+    edges: np.ndarray       # (V, V) bool
+    radii: np.ndarray       # (n_others,) disk radius per other agent (after shrinking)
+    composite: tuple        # pairs (j, k) of agent indices forming composite obstacles
+
+
+def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
+                      params: PlannerConfig) -> AgentGraph:
+    """Algorithm 1, steps 4-8, for agent ``i`` among ``positions`` (N, 2)."""
+    N = len(positions)
+    others = [j for j in range(N) if j != i]
+    p_i = positions[i]
+    centers = positions[others]
+    r = params.clearance
+    radii = np.minimum(r, NEAR_SHRINK * np.minimum(np.linalg.norm(centers - p_i, axis=1),
+                                                   np.linalg.norm(centers - goal, axis=1)))
+    radius_of = dict(zip(others, radii))
+
+    def clear(q):
+        d = centers - q
+        return bool(np.all(d[:, 0] ** 2 + d[:, 1] ** 2 >= (radii - 1e-12) ** 2))
+
+    nodes, labels, composite = [p_i, goal], ["start", "goal"], set()
+    for j in others:
+        # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
+        # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
+        for tag, origin in (("Q", p_i), ("G", goal)):
+            d = positions[j] - origin
+            d = d / max(np.linalg.norm(d), 1e-12)
+            perp = np.array([-d[1], d[0]])
+            for side, sign in (("L", 1.0), ("R", -1.0)):
+                q = positions[j] + sign * params.node_offset * perp
+                if clear(q):
+                    nodes.append(q); labels.append(f"{tag}_{j}{side}")
+                    continue
+                # The nearest agent k (not i, j) whose disk holds q: try the midpoint of j and k.
+                inside = [k for k in others if k != j and
+                          np.linalg.norm(positions[k] - q) < radius_of[k] - 1e-12]
+                if not inside:
+                    continue
+                k = min(inside, key=lambda k: np.linalg.norm(positions[k] - q))
+                alt = 0.5 * (positions[j] + positions[k])
+                if clear(alt):
+                    nodes.append(alt); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
+                else:
+                    composite.add((min(j, k), max(j, k)))
+    nodes = np.array(nodes)
+    # Duplicate alt nodes (from j's and k's side) add nothing.
+    _, keep = np.unique(np.round(nodes, 9), axis=0, return_index=True)
+    keep = np.sort(keep)
+    nodes, labels = nodes[keep], tuple(labels[n] for n in keep)
+
+    a = nodes[:, None, :]
+    b = nodes[None, :, :]
+    a, b = np.broadcast_arrays(a, b)
+    dist = _segment_point_distance(a, b, centers)
+    edges = np.all(dist >= radii - 1e-9, axis=-1)
+    for j, k in composite:
+        edges &= ~_segments_cross(a, b, positions[j], positions[k])
+    np.fill_diagonal(edges, False)
+    edges[:, 0] = False   # never return to the start
+    edges[1, :] = False   # paths end at the goal
+    return AgentGraph(nodes, labels, edges, radii, tuple(sorted(composite)))
+
+
+def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
+    """Shortest path start -> goal per reachable class; returns {codes: node list}."""
+    nodes, edges = graph.nodes, graph.edges
+    V, m = len(nodes), len(centers)
+    if m == 0:
+        return {(): [0, 1]} if edges[0, 1] else {}
+    A = segment_angles(nodes[:, None, :], nodes[None, :, :], centers)          # (V, V, m)
+    tri = np.rint((A[0][:, None, :] + A - A[0][None, :, :]) / (2 * np.pi)).astype(np.int64)
+    C = 3 ** m
+    digits = (np.arange(C)[:, None] // 3 ** np.arange(m)) % 3 - 1                 # (C, m)
+    powers = 3 ** np.arange(m)
+    zero = int(np.sum(powers))  # all digits 0 -> (0+1) * 3^k summed
+    seg_len = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=-1)
+
+    dist = np.full((V, C), np.inf)
+    pred = np.full((V, C, 2), -1, dtype=np.int64)
+    dist[0, zero] = 0.0
+    frontier = np.zeros((V, C), bool)
+    frontier[0, zero] = True
+    for _ in range(max_edges):
+        us, cs = np.nonzero(frontier)
+        if us.size == 0:
+            break
+        frontier[:] = False
+        vs = np.nonzero(edges[us].any(axis=0))[0]
+        # Candidate transitions (state, v): shape (F, len(vs)).
+        ok = edges[us][:, vs]
+        new_digits = digits[cs][:, None, :] + tri[us][:, vs, :]
+        ok &= np.all(np.abs(new_digits) <= 1, axis=-1)
+        f_idx, v_idx = np.nonzero(ok)
+        if f_idx.size == 0:
+            break
+        target_v = vs[v_idx]
+        target_c = ((new_digits[f_idx, v_idx] + 1) @ powers)
+        cand = dist[us[f_idx], cs[f_idx]] + seg_len[us[f_idx], target_v]
+        order = np.argsort(cand, kind="stable")
+        key = target_v[order] * C + target_c[order]
+        _, first = np.unique(key, return_index=True)
+        best = order[first]
+        tv, tc, tl = target_v[best], target_c[best], cand[best]
+        better = tl < dist[tv, tc] - 1e-12
+        tv, tc, tl, src = tv[better], tc[better], tl[better], f_idx[best][better]
+        dist[tv, tc] = tl
+        pred[tv, tc, 0] = us[src]
+        pred[tv, tc, 1] = cs[src]
+        frontier[tv, tc] = tv != 1  # the goal is not expanded further
+
+    out = {}
+    for c in np.nonzero(np.isfinite(dist[1]))[0]:
+        path, v, cc = [1], 1, int(c)
+        while v != 0:
+            v, cc = (int(x) for x in pred[v, cc])
+            path.append(v)
+        out[tuple(int(d) for d in digits[c])] = path[::-1]
+    return out
+
+
+def _discretize(curve: np.ndarray, step: float) -> np.ndarray:
+    """Points every ``step`` of arc length along a dense curve, ending exactly at its end."""
+    s = arc_lengths(curve)
+    samples = np.arange(0.0, s[-1], step)
+    pts = points_at_arc_length(curve, samples)
+    if s[-1] - samples[-1] > 1e-9:
+        pts = np.vstack([pts, curve[-1]])
+    return pts
+
+
+def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigma: float) -> np.ndarray | None:
+    """B-spline fit of the polyline (RMS deviation ~ sigma), discretized; None if degenerate."""
+    length = arc_lengths(polyline)[-1]
+    dense = points_at_arc_length(polyline, np.linspace(0.0, length, max(8, int(length / 0.25) + 1)))
+    w = np.ones(len(dense))
+    w[0] = w[-1] = 1e3
+    try:
+        tck, _ = splprep(dense.T, w=w, k=min(params.spline_degree, len(dense) - 1),
+                         s=len(dense) * sigma ** 2, quiet=2)
+    except Exception:
+        return None
+    knots, coeffs, degree = tck
+    curve = BSpline(knots, np.asarray(coeffs).T, degree)(np.linspace(0.0, 1.0, int(2 * length / step) + 2))
+    curve[0], curve[-1] = polyline[0], polyline[-1]
+    return _discretize(curve, step)
+
+
+def _discretize_by_chord(polyline: np.ndarray, step: float) -> np.ndarray:
+    """Points on the polyline exactly ``step`` apart (straight-line distance), ending at its end.
+
+    Used for the unsmoothed fallback: arc-length sampling would put two points across a corner
+    closer than ``step``. Plain floats: this loop runs once per output point.
+    """
+    verts = [(float(x), float(y)) for x, y in polyline]
+    cx, cy = verts[0]
+    out = [(cx, cy)]
+    m = 0  # current segment verts[m] -> verts[m + 1]
+    step2 = step * step
+    while True:
+        while m < len(verts) - 1 and (verts[m + 1][0] - cx) ** 2 + (verts[m + 1][1] - cy) ** 2 < step2:
+            m += 1
+        if m >= len(verts) - 1:
+            break
+        (ax, ay), (bx, by) = verts[m], verts[m + 1]
+        dx, dy, fx, fy = bx - ax, by - ay, ax - cx, ay - cy
+        # |a + t d - c| = step: the root t in [0, 1] furthest along.
+        qa, qb, qc = dx * dx + dy * dy, 2 * (fx * dx + fy * dy), fx * fx + fy * fy - step2
+        t = (-qb + math.sqrt(max(qb * qb - 4 * qa * qc, 0.0))) / (2 * qa)
+        cx, cy = ax + t * dx, ay + t * dy
+        out.append((cx, cy))
+    if math.hypot(out[-1][0] - verts[-1][0], out[-1][1] - verts[-1][1]) > 1e-9:
+        out.append(verts[-1])
+    return np.array(out)
+
+
+def _spacing_ok(pts: np.ndarray, step: float, rtol: float = 0.01) -> bool:
+    chords = np.linalg.norm(np.diff(pts[:-1], axis=0), axis=1)
+    return bool(np.all(np.abs(chords - step) <= rtol * step))
+
+
+def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.ndarray,
+                          radii: np.ndarray, params: PlannerConfig, step: float) -> np.ndarray:
+    """Algorithm 1 steps 13-14: smooth, then discretize at v_ref * dt.
+
+    A smoothed path is kept only if it clears every disk, keeps the class, and has no turn so
+    tight that consecutive points come closer than ``step`` by more than 1 %; otherwise the
+    spline is tried smoother (tight turns) and less smooth (cut corners), and in the end the
+    polyline itself is discretized.
+    """
+    sigma = params.spline_smoothing
+    if len(polyline) > 2 and sigma > 0.0:
+        for factor in (1.0, 2.0, 4.0, 0.5, 0.25):
+            pts = _smoothed(polyline, params, step, sigma * factor)
+            if pts is None:
+                break
+            if len(centers):
+                d = np.linalg.norm(pts[:, None, :] - centers[None], axis=-1)
+                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, centers), codes)):
+                    continue
+            if _spacing_ok(pts, step):
+                return pts
+    if len(polyline) == 2:
+        return _discretize(polyline, step)  # a straight line: arc length is chord length
+    return _discretize_by_chord(polyline, step)
+
+
+def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerConfig,
+               step: float) -> list[HomotopyPath]:
+    """Pi_valid^i: agent i's class-representative paths, shortest first (points ``step`` apart)."""
+    positions = np.asarray(positions, dtype=float)
+    goal = np.asarray(goal, dtype=float)
+    graph = build_agent_graph(i, positions, goal, params)
+    others = tuple(j for j in range(len(positions)) if j != i)
+    centers = positions[list(others)]
+    paths = []
+    seen = set()
+    for _, node_ids in _class_search(graph, centers, params.max_path_edges).items():
+        polyline = graph.nodes[node_ids]
+        if len(centers) and np.any(np.abs(swept_angles(polyline, centers)) >= 2 * np.pi - 1e-9):
+            continue  # a full loop around an obstacle: never a sensible strategy
+        codes = winding_codes(polyline, centers) if len(centers) else np.zeros(0, int)
+        key = tuple(int(c) for c in codes)
+        if key in seen:  # two search classes can meet under the on-segment rule
+            continue
+        seen.add(key)
+        pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step)
+        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
+        paths.append(HomotopyPath(i, others, key, _readonly(pts), _readonly(polyline), float(seg)))
+    if not paths:
+        # Boxed in (composite obstacles all round): the straight line keeps the agent a player;
+        # the game's constraints, not this path, decide what it can do.
+        polyline = np.array([positions[i], goal])
+        codes = winding_codes(polyline, centers) if len(centers) else np.zeros(0, int)
+        pts = _discretize(polyline, step)
+        paths.append(HomotopyPath(i, others, tuple(int(c) for c in codes), _readonly(pts),
+                                  _readonly(polyline), float(np.linalg.norm(goal - positions[i])),
+                                  clear=False))
+    paths.sort(key=lambda p: p.length)
+    return paths
+
+
+def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,
+             step: float) -> list[list[HomotopyPath]]:
+    """Pi_valid^i for every agent (Algorithm 1); the joint set is their Cartesian product."""
+    return [plan_agent(i, positions, goals[i], params, step) for i in range(len(positions))]

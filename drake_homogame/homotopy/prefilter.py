@@ -1,0 +1,182 @@
+"""The heuristic prefilter (paper Algorithm 2): score joint homotopy combinations, keep top-K.
+
+* Step 5: each path is resampled to P points *by time*: index t is the same instant for every
+  agent (a path's points are v_ref * dt apart, i.e. one per dt; past its end an agent waits at
+  its goal). The time grid spans the longest candidate path.
+* Step 6: length L (summed over the resampled points) and smoothness S_smooth (sum of squared
+  turning angles between resampled segments) per path; both add over agents.
+* Steps 7-8: at each t, the proximity graph joins agents closer than d_th; the proximity cost
+  is (1/P) sum_t sum_{components C, |C| >= 2} |C|. An agent is in a component of size >= 2
+  exactly when it has a neighbour within d_th, so per combination it is
+  (1/P) sum_i popcount(OR_j close_ij), with close_ij a bit mask over t for the pair's paths.
+* Step 9: S = lambda_L L + lambda_P S_prox + lambda_S S_smooth.
+* Steps 10-13: the K lowest scores (ties broken by combination index, so equal inputs give
+  equal outputs).
+
+All combinations are scored at once with numpy, in chunks, from per-path features and per
+pair-of-paths bit masks: the Cartesian product is never materialized as paths.
+"""
+
+from __future__ import annotations
+
+import dataclasses as dc
+from itertools import combinations
+from typing import Sequence
+
+import numpy as np
+
+from ..config import PrefilterConfig
+from .planner import HomotopyPath
+
+CHUNK = 1 << 18
+
+
+@dc.dataclass(frozen=True, eq=False)
+class JointCandidate:
+    """One element of Pi_top: a path per agent, its prefilter score and the score's terms."""
+
+    def __deepcopy__(self, memo):  # immutable: Drake's Value clones share it
+        return self
+
+    paths: tuple            # (HomotopyPath per agent)
+    score: float
+    choice: tuple           # index of each agent's path in its Pi_valid^i
+    length: float
+    proximity: float
+    smoothness: float
+
+    @property
+    def joint_class(self) -> tuple:
+        """The joint H-signature: per agent, its codes w.r.t. the others (hashable)."""
+        return tuple(p.codes for p in self.paths)
+
+    def signatures(self, names: Sequence[str]) -> dict:
+        """{agent name: {other agent name: "CW" | "CCW" | "S"}}."""
+        return {names[p.agent]: p.signature(names) for p in self.paths}
+
+
+def resample_by_time(points: np.ndarray, times: np.ndarray, dt: float) -> np.ndarray:
+    """Position at each time of ``times`` for a path whose k-th point is reached at k dt."""
+    k = np.clip(times / dt, 0.0, len(points) - 1)
+    lo = np.floor(k).astype(int)
+    hi = np.minimum(lo + 1, len(points) - 1)
+    w = (k - lo)[:, None]
+    return (1.0 - w) * points[lo] + w * points[hi]
+
+
+def path_features(resampled: np.ndarray) -> tuple[float, float]:
+    """(length, smoothness) of one resampled path (P, 2)."""
+    seg = np.diff(resampled, axis=0)
+    lengths = np.linalg.norm(seg, axis=1)
+    moving = seg[lengths > 1e-9]
+    if len(moving) < 2:
+        return float(lengths.sum()), 0.0
+    heading = np.arctan2(moving[:, 1], moving[:, 0])
+    turn = np.arctan2(np.sin(np.diff(heading)), np.cos(np.diff(heading)))
+    return float(lengths.sum()), float(np.sum(turn ** 2))
+
+
+def _pack_bits(close: np.ndarray) -> np.ndarray:
+    """Bool (..., P) -> uint64 words (..., W)."""
+    P = close.shape[-1]
+    W = (P + 63) // 64
+    padded = np.zeros(close.shape[:-1] + (W * 64,), dtype=bool)
+    padded[..., :P] = close
+    bits = padded.reshape(close.shape[:-1] + (W, 64)).astype(np.uint64)
+    return (bits << np.arange(64, dtype=np.uint64)).sum(axis=-1, dtype=np.uint64)
+
+
+@dc.dataclass(frozen=True)
+class ScoringTables:
+    """Everything the score of a combination needs, per path and per pair of paths."""
+
+    counts: tuple           # |Pi_valid^i|
+    base: list              # per agent: (M_i,) lambda_L L + lambda_S S_smooth
+    length: list
+    smooth: list
+    masks: dict             # (i, j), i < j: (M_i, M_j, W) uint64 proximity bits
+    resampled: list         # per agent: (M_i, P, 2)
+    times: np.ndarray
+
+
+def scoring_tables(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
+                   dt: float) -> ScoringTables:
+    """Steps 5-8 for every path and pair of paths (not per combination)."""
+    P = params.resample_points
+    horizon = max((len(p.points) - 1) * dt for paths in per_agent for p in paths)
+    times = np.linspace(0.0, horizon, P)
+    resampled = [np.stack([resample_by_time(p.points, times, dt) for p in paths])
+                 for paths in per_agent]
+    length, smooth, base = [], [], []
+    for R in resampled:
+        feats = np.array([path_features(r) for r in R])
+        length.append(feats[:, 0])
+        smooth.append(feats[:, 1])
+        base.append(params.lambda_length * feats[:, 0] + params.lambda_smooth * feats[:, 1])
+    masks = {}
+    for i, j in combinations(range(len(per_agent)), 2):
+        d = np.linalg.norm(resampled[i][:, None] - resampled[j][None], axis=-1)  # (Mi, Mj, P)
+        masks[(i, j)] = _pack_bits(d < params.proximity_threshold)
+    return ScoringTables(tuple(len(p) for p in per_agent), base, length, smooth, masks,
+                         resampled, times)
+
+
+def _score_chunk(tables: ScoringTables, params: PrefilterConfig, flat: np.ndarray):
+    choice = np.unravel_index(flat, tables.counts)
+    N = len(tables.counts)
+    base = sum(tables.base[i][choice[i]] for i in range(N))
+    W = next(iter(tables.masks.values())).shape[-1] if tables.masks else 1
+    acc = np.zeros((N, len(flat), W), dtype=np.uint64)
+    for (i, j), m in tables.masks.items():
+        bits = m[choice[i], choice[j]]
+        acc[i] |= bits
+        acc[j] |= bits
+    crowded = np.bitwise_count(acc).sum(axis=(0, 2), dtype=np.int64)
+    prox = crowded / params.resample_points
+    return base + params.lambda_proximity * prox, prox
+
+
+def score_all(tables: ScoringTables, params: PrefilterConfig) -> np.ndarray:
+    """Scores of every combination, in flat (row-major) order; only for small products."""
+    total = int(np.prod(tables.counts))
+    return np.concatenate([_score_chunk(tables, params, np.arange(s, min(s + CHUNK, total)))[0]
+                           for s in range(0, total, CHUNK)]) if total else np.zeros(0)
+
+
+def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
+                    dt: float, k: int | None = None, worst: bool = False,
+                    tables: ScoringTables | None = None) -> list[JointCandidate]:
+    """Pi_top: the k best (or, with ``worst``, the k worst) combinations, best first."""
+    k = params.top_k if k is None else k
+    if any(len(p) == 0 for p in per_agent):
+        return []
+    tables = tables or scoring_tables(per_agent, params, dt)
+    total = int(np.prod(tables.counts))
+    sign = -1.0 if worst else 1.0
+    keep_idx = np.zeros(0, dtype=np.int64)
+    keep_score = np.zeros(0)
+    for start in range(0, total, CHUNK):
+        flat = np.arange(start, min(start + CHUNK, total), dtype=np.int64)
+        s = sign * _score_chunk(tables, params, flat)[0]
+        idx = np.concatenate([keep_idx, flat])
+        sc = np.concatenate([keep_score, s])
+        if len(sc) > k:
+            part = np.argpartition(sc, k - 1)[:k]
+            # Keep every combination tied with the k-th, so ties resolve by index below.
+            kth = sc[part].max()
+            part = np.flatnonzero(sc <= kth)
+            idx, sc = idx[part], sc[part]
+        keep_idx, keep_score = idx, sc
+    order = np.lexsort((keep_idx, keep_score))[:k]
+    out = []
+    for n in order:
+        flat = np.array([keep_idx[n]])
+        choice = tuple(int(c[0]) for c in np.unravel_index(flat, tables.counts))
+        score, prox = _score_chunk(tables, params, flat)
+        out.append(JointCandidate(
+            paths=tuple(per_agent[i][c] for i, c in enumerate(choice)),
+            score=float(score[0]), choice=choice,
+            length=float(sum(tables.length[i][c] for i, c in enumerate(choice))),
+            proximity=float(prox[0]),
+            smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice)))))
+    return out

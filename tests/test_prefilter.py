@@ -1,0 +1,64 @@
+"""Heuristic prefilter (Algorithm 2)."""
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from drake_homogame.config import PrefilterConfig
+from drake_homogame.homotopy.planner import HomotopyPath
+from drake_homogame.homotopy.prefilter import prefilter_top_k, score_all, scoring_tables
+
+DT = 0.1
+
+
+def _straight(agent, y, x0=-3.0, x1=3.0, n_agents=2):
+    pts = np.column_stack([np.arange(x0, x1 + 1e-9, 0.05), np.full(int(round((x1 - x0) / 0.05)) + 1, y)])
+    others = tuple(j for j in range(n_agents) if j != agent)
+    return HomotopyPath(agent, others, (0,) * len(others), pts, pts[[0, -1]], float(x1 - x0))
+
+
+def test_congested_combination_ranks_below_a_separated_one():
+    per_agent = [[_straight(0, 0.5), _straight(0, 3.0)], [_straight(1, 0.0)]]
+    top = prefilter_top_k(per_agent, PrefilterConfig(), DT, k=2)
+    assert [c.choice for c in top] == [(1, 0), (0, 0)]
+    assert top[0].length == top[1].length
+    assert top[0].proximity == 0.0 and top[1].proximity == 2.0  # both agents, every instant
+    assert top[0].score < top[1].score
+
+
+def test_k_larger_than_the_set_returns_all_and_equal_inputs_equal_outputs():
+    rng = np.random.default_rng(3)
+    per_agent = [[_straight(a, y, n_agents=3) for y in rng.uniform(-2, 2, 3)] for a in range(3)]
+    top = prefilter_top_k(per_agent, PrefilterConfig(), DT, k=100)
+    assert len(top) == 27 and len({c.choice for c in top}) == 27
+    assert all(a.score <= b.score for a, b in zip(top, top[1:]))
+    again = prefilter_top_k(per_agent, PrefilterConfig(), DT, k=100)
+    assert [(c.choice, c.score) for c in top] == [(c.choice, c.score) for c in again]
+    worst = prefilter_top_k(per_agent, PrefilterConfig(), DT, k=1, worst=True)
+    assert worst[0].score == top[-1].score
+
+
+def test_proximity_cost_counts_agents_in_components_of_size_two_or_more():
+    rng = np.random.default_rng(7)
+    params = PrefilterConfig(resample_points=70)  # > 64: two bit words
+    n = 4
+    per_agent = []
+    for a in range(n):
+        paths = []
+        for _ in range(2):
+            pts = np.cumsum(rng.normal(0, 0.05, (60, 2)), axis=0) + rng.uniform(-1.5, 1.5, 2)
+            paths.append(HomotopyPath(a, tuple(j for j in range(n) if j != a), (0,) * (n - 1), pts, pts, 1.0))
+        per_agent.append(paths)
+    tables = scoring_tables(per_agent, params, DT)
+    scores = score_all(tables, params)
+    for flat in range(2 ** n):
+        choice = np.unravel_index(flat, tables.counts)
+        R = np.stack([tables.resampled[i][choice[i]] for i in range(n)])  # (n, P, 2)
+        crowded = 0
+        for t in range(params.resample_points):
+            adj = np.linalg.norm(R[:, None, t] - R[None, :, t], axis=-1) < params.proximity_threshold
+            np.fill_diagonal(adj, False)
+            _, labels = connected_components(adj, directed=False)
+            sizes = np.bincount(labels)
+            crowded += sizes[sizes >= 2].sum()
+        base = sum(tables.base[i][choice[i]] for i in range(n))
+        assert np.isclose(scores[flat], base + params.lambda_proximity * crowded / params.resample_points)
