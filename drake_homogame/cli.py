@@ -48,25 +48,51 @@ def _load(args):
     return scenario
 
 
-def cmd_run(args) -> int:
+def _run_and_save(scenario, out: Path):
+    """Simulate; write metrics.json and trajectories.csv (before any plot); print the table."""
     from .diagram import simulate
     from .metrics import compute_metrics, format_metrics_table, write_metrics
-    from .plotting import animate_trajectories, plot_trajectories
 
-    scenario = _load(args)
-    path = resolve_scenario(args.scenario)
-    out = Path(args.out or f"out/{path.stem}_{scenario.controller}")
     out.mkdir(parents=True, exist_ok=True)
     result = simulate(scenario)
     metrics = compute_metrics(result)
     write_metrics(metrics, out / "metrics.json")
     write_trajectories_csv(result, out / "trajectories.csv")
     print(format_metrics_table(metrics))
+    return result
+
+
+def cmd_run(args) -> int:
+    from .plotting import animate_trajectories, plot_trajectories
+
+    scenario = _load(args)
+    path = resolve_scenario(args.scenario)
+    out = Path(args.out or f"out/{path.stem}_{scenario.controller}")
+    result = _run_and_save(scenario, out)
     written = [out / "metrics.json", out / "trajectories.csv",
                plot_trajectories(result, out / "trajectories.png")]
     if args.gif:
         written.append(animate_trajectories(result, out / "trajectories.gif"))
     print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_compare(args) -> int:
+    import copy
+
+    from .plotting import plot_comparison
+
+    scenario = _load(args)
+    path = resolve_scenario(args.scenario)
+    out = Path(args.out or f"out/{path.stem}_compare")
+    results = []
+    for controller in args.controllers:
+        s = copy.deepcopy(scenario)
+        s.controller = controller
+        print(f"== {controller}")
+        results.append(_run_and_save(s, out / controller))
+    figure = plot_comparison(results, out / "comparison.png")
+    print(f"wrote {figure} and {', '.join(str(out / c / 'metrics.json') for c in args.controllers)}")
     return 0
 
 
@@ -152,6 +178,12 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", help="output folder (default: out/<scenario>_<controller>)")
     run.add_argument("--gif", action="store_true", help="also write an animated GIF")
     run.set_defaults(func=cmd_run)
+
+    cmp_ = sub.add_parser("compare", help="run several controllers on one scenario; side-by-side figure")
+    cmp_.add_argument("scenario", nargs="?", help=scenario_help)
+    cmp_.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=["homotopy", "baseline"])
+    cmp_.add_argument("--out", help="output folder (default: out/<scenario>_compare)")
+    cmp_.set_defaults(func=cmd_compare)
 
     dia = sub.add_parser("diagram", help="write the Graphviz text of the scenario's Drake diagram")
     dia.add_argument("scenario", nargs="?", help=scenario_help)

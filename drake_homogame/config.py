@@ -18,7 +18,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-CONTROLLERS = ("baseline",)
+CONTROLLERS = ("homotopy", "baseline")
 SOLVERS = ("snopt", "ipopt")
 
 
@@ -87,6 +87,8 @@ class GameConfig:
 
     ``min_distance`` is the baseline game's pairwise separation (eq. potential_BASE).
     SNOPT's tolerances are loosened from its defaults (DESIGN.md section 7: 5x faster).
+    Optimality 1e-2 would halve the homotopy game's time again, but makes the baseline game
+    fail most ticks on the default crossing, so both games keep 1e-3.
     """
 
     solver: str = "snopt"
@@ -94,9 +96,20 @@ class GameConfig:
     major_iterations_limit: int = 200
     iterations_limit: int = 10000
     major_optimality_tolerance: float = 1e-3
-    major_feasibility_tolerance: float = 1e-4
+    major_feasibility_tolerance: float = 1e-3
     ipopt_max_iter: int = 500
     ipopt_tol: float = 1e-4
+
+
+@dc.dataclass
+class HomotopyConfig:
+    """Homotopy-enforcing constraints g_h (beta_o, r_o, epsilon) and the switching penalty
+    lambda_pen of eq. (lambda_penalty)."""
+
+    beta_o: float = 1.0
+    r_o: float = 1.0
+    epsilon: float = 1e-6
+    lambda_pen: float = 100.0
 
 
 @dc.dataclass
@@ -107,6 +120,10 @@ class PlannerConfig:
     (the disk every path clears: the games' 1 m separation), ``spline_smoothing`` S_sp = RMS
     deviation of the B-spline from the graph path [m], ``spline_degree`` D_sp = 3, and
     ``max_path_edges`` bounding the path enumeration. Paths are discretized at v_ref * dt.
+    ``max_length_ratio`` drops classes whose path is longer than that many times the agent's
+    shortest class (our addition: the game's cost measures tracking of a candidate's own
+    reference, not its length, so without it a free 2x detour can win and is then kept by
+    the switching penalty).
     """
 
     node_offset: float = 1.5
@@ -114,6 +131,7 @@ class PlannerConfig:
     spline_smoothing: float = 0.1
     spline_degree: int = 3
     max_path_edges: int = 6
+    max_length_ratio: float = 1.5
 
 
 @dc.dataclass
@@ -143,11 +161,12 @@ class Scenario:
     """A whole scenario file."""
 
     agents: List[AgentConfig] = dc.field(default_factory=list)
-    controller: str = "baseline"
+    controller: str = "homotopy"
     control: ControlConfig = dc.field(default_factory=ControlConfig)
     limits: LimitsConfig = dc.field(default_factory=LimitsConfig)
     weights: WeightsConfig = dc.field(default_factory=WeightsConfig)
     game: GameConfig = dc.field(default_factory=GameConfig)
+    homotopy: HomotopyConfig = dc.field(default_factory=HomotopyConfig)
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     prefilter: PrefilterConfig = dc.field(default_factory=PrefilterConfig)
     simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
@@ -293,10 +312,17 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol"):
         _require_positive(getattr(game, field), f"game.{field}")
+    hom = scenario.homotopy
+    for field in ("beta_o", "r_o", "epsilon"):
+        _require_positive(getattr(hom, field), f"homotopy.{field}")
+    if hom.lambda_pen < 0:
+        raise ScenarioError(f"homotopy.lambda_pen: must be non-negative, got {hom.lambda_pen}")
     for field in ("node_offset", "clearance", "spline_degree", "max_path_edges"):
         _require_positive(getattr(scenario.planner, field), f"planner.{field}")
     if scenario.planner.spline_smoothing < 0:
         raise ScenarioError(f"planner.spline_smoothing: must be non-negative, got {scenario.planner.spline_smoothing}")
+    if scenario.planner.max_length_ratio < 1.0:
+        raise ScenarioError(f"planner.max_length_ratio: must be at least 1, got {scenario.planner.max_length_ratio}")
     if scenario.planner.node_offset <= scenario.planner.clearance:
         raise ScenarioError(f"planner.node_offset: {scenario.planner.node_offset} must exceed "
                             f"planner.clearance {scenario.planner.clearance}")

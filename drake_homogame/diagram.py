@@ -1,6 +1,7 @@
 """Scenario -> Drake Diagram, and simulation. The one place that wires ports.
 
     robots' ``state`` ──► joint_state_mux ──► controller ``joint_state``
+                                     └──► planner ──► controller ``plan`` (homotopy game)
     controller ``command`` ──► command_demux ──► each robot's ``command``
                                  (a scripted agent's robot takes its ScriptedAgent's command)
     joint state, commands, controller diagnostics ──► VectorLogSinks at dt
@@ -20,20 +21,22 @@ from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplex
 from .config import Scenario
 from .dynamics import INPUT_SIZE, STATE_SIZE
 from .game.baseline import BaselineGame
+from .game.homotopy_game import HomotopyGame
 from .systems import PotentialGameMpc, ScriptedAgent, UnicycleRobot
+from .systems.planner import HomotopyPlanner
 
 CONTROLLER_NAME = "controller"
 
 
 def make_game(scenario: Scenario):
     """The game object of the scenario's controller."""
-    factories = {"baseline": BaselineGame}
+    factories = {"baseline": BaselineGame, "homotopy": HomotopyGame}
     return factories[scenario.controller](scenario)
 
 
 def make_controller_system(scenario: Scenario):
     """The controller LeafSystem for ``scenario.controller``; ports joint_state -> command."""
-    return PotentialGameMpc(make_game(scenario), scenario.limits, scenario.control.dt)
+    return PotentialGameMpc(make_game(scenario), scenario.control.dt)
 
 
 @dc.dataclass
@@ -58,6 +61,10 @@ def build_diagram(scenario: Scenario, controller=None) -> DiagramHandles:
     demux = builder.AddNamedSystem("command_demux", Demultiplexer([INPUT_SIZE] * N))
     builder.Connect(controller.GetOutputPort("command"), demux.get_input_port(0))
     builder.Connect(mux.get_output_port(0), controller.GetInputPort("joint_state"))
+    if controller.HasInputPort("plan"):
+        planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario))
+        builder.Connect(mux.get_output_port(0), planner.GetInputPort("joint_state"))
+        builder.Connect(planner.GetOutputPort("plan"), controller.GetInputPort("plan"))
     robots = []
     for n, agent in enumerate(scenario.agents):
         robot = builder.AddNamedSystem(agent.name, UnicycleRobot(agent.start))

@@ -161,3 +161,14 @@ def plot_joint_combinations(scenario, candidates, titles, times, index: int, dt:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+def plot_comparison(results, path) -> Path:
+    """Trajectories of several controllers on one scenario, side by side (paper Fig. 4a/b)."""
+    fig, axes = plt.subplots(1, len(results), figsize=(6 * len(results), 6), squeeze=False)
+    for ax, result in zip(axes.flat, results):
+        draw_trajectories(ax, result, title=result.controller)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

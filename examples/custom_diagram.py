@@ -21,7 +21,7 @@ agents:
 """)
 dt = scenario.control.dt
 builder = DiagramBuilder()
-mpc = builder.AddNamedSystem("controller", PotentialGameMpc(BaselineGame(scenario), scenario.limits, dt))
+mpc = builder.AddNamedSystem("controller", PotentialGameMpc(BaselineGame(scenario), dt))
 mux = builder.AddSystem(Multiplexer([3, 3]))
 demux = builder.AddSystem(Demultiplexer([2, 2]))
 builder.Connect(mux.get_output_port(0), mpc.GetInputPort("joint_state"))

@@ -17,6 +17,8 @@ from drake_homogame.systems import UnicycleRobot
 @pytest.fixture(scope="module")
 def solved():
     scenario = load_scenario_text(CROSSING)
+    # Tight feasibility, so the dynamics residual the solver leaves is far below what we check.
+    scenario.game.major_feasibility_tolerance = 1e-7
     game = BaselineGame(scenario)
     x0 = np.array([a.start for a in scenario.agents])
     sol = game.solve(x0, None)

@@ -39,7 +39,7 @@ def test_homotopy_command_writes_paths_json_and_figures(tmp_path, capsys):
             assert set(p["signature"]) == {"R1", "R2", "R3"} - {agent["name"]}
             assert set(p["signature"].values()) <= {"CW", "CCW", "S"}
             assert len(p["points"][0]) == 2
-    assert len(data["top_k"]) == 4
+    assert len(data["top_k"]) == min(4, data["num_valid"]) >= 2
     assert data["top_k"][0]["score"] <= data["top_k"][-1]["score"]
     assert set(data["top_k"][0]["signatures"]) == {"R1", "R2", "R3"}
     for png in ("classes.png", "ranking.png"):

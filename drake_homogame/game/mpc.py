@@ -4,11 +4,15 @@ One tick: warm-start from the previous plan shifted by the ticks since it was so
 apply u_0 (zero-order hold). A failed solve never crashes the run: the controller falls back
 to the previous plan, shifted (its control for this instant), else brakes (v = 0, omega = 0
 clipped to the bounds), and the failure is counted.
+
+The controller's memory lives in the MPC system's discrete state, so it is packed into one
+flat vector (:class:`Packer`).
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+from math import prod
 from typing import Callable, Optional
 
 import numpy as np
@@ -18,9 +22,33 @@ from ..dynamics import rollout
 from .ocp import OcpSolution
 
 
+class Packer:
+    """Packs named float arrays of fixed shapes into one flat vector and back."""
+
+    def __init__(self, shapes: dict):
+        self.shapes = dict(shapes)
+        self.slices = {}
+        offset = 0
+        for name, shape in self.shapes.items():
+            n = prod(shape)
+            self.slices[name] = slice(offset, offset + n)
+            offset += n
+        self.size = offset
+
+    def pack(self, **arrays) -> np.ndarray:
+        out = np.zeros(self.size)
+        for name, value in arrays.items():
+            out[self.slices[name]] = np.asarray(value, dtype=float).reshape(-1)
+        return out
+
+    def unpack(self, vector: np.ndarray) -> dict:
+        vector = np.asarray(vector, dtype=float)
+        return {n: vector[s].reshape(self.shapes[n]).copy() for n, s in self.slices.items()}
+
+
 @dc.dataclass(frozen=True)
 class PlanMemory:
-    """The last successful plan and its age in ticks; packed into the MPC's discrete state."""
+    """The last successful plan and its age in ticks."""
 
     valid: bool
     age: int
@@ -28,33 +56,29 @@ class PlanMemory:
     commands: np.ndarray  # (N, T, 2)
 
     @staticmethod
-    def size(num_agents: int, horizon: int) -> int:
-        return 2 + num_agents * (3 * (horizon + 1) + 2 * horizon)
+    def shapes(num_agents: int, horizon: int) -> dict:
+        return {"valid": (1,), "age": (1,), "states": (num_agents, horizon + 1, 3),
+                "commands": (num_agents, horizon, 2)}
 
     @staticmethod
     def empty(num_agents: int, horizon: int) -> "PlanMemory":
         return PlanMemory(False, 0, np.zeros((num_agents, horizon + 1, 3)),
                           np.zeros((num_agents, horizon, 2)))
 
-    def pack(self) -> np.ndarray:
-        return np.concatenate([[float(self.valid), float(self.age)],
-                               self.states.reshape(-1), self.commands.reshape(-1)])
+    def as_arrays(self) -> dict:
+        return {"valid": [float(self.valid)], "age": [float(self.age)], "states": self.states,
+                "commands": self.commands}
 
     @staticmethod
-    def unpack(vector: np.ndarray, num_agents: int, horizon: int) -> "PlanMemory":
-        N, T = num_agents, horizon
-        nx = N * (T + 1) * 3
-        return PlanMemory(bool(vector[0] > 0.5), int(round(vector[1])),
-                          np.array(vector[2:2 + nx]).reshape(N, T + 1, 3),
-                          np.array(vector[2 + nx:]).reshape(N, T, 2))
+    def from_arrays(a: dict) -> "PlanMemory":
+        return PlanMemory(bool(a["valid"][0] > 0.5), int(round(a["age"][0])), a["states"], a["commands"])
 
 
-def shifted_guess(memory: PlanMemory, x_init: np.ndarray, steps: int, dt: float):
-    """Warm start: the plan's controls shifted by ``steps`` (last one repeated), rolled out from x_init."""
-    U = memory.commands
-    T = U.shape[1]
+def shifted_guess(states: np.ndarray, commands: np.ndarray, x_init: np.ndarray, steps: int, dt: float):
+    """Warm start: controls shifted by ``steps`` (last one repeated), rolled out from x_init."""
+    T = commands.shape[1]
     steps = min(steps, T)
-    Us = np.concatenate([U[:, steps:], np.repeat(U[:, -1:], steps, axis=1)], axis=1)
+    Us = np.concatenate([commands[:, steps:], np.repeat(commands[:, -1:], steps, axis=1)], axis=1)
     Xs = np.stack([rollout(x_init[i], Us[i], dt) for i in range(len(x_init))])
     return Xs, Us
 
@@ -75,24 +99,34 @@ class TickResult:
     fallback: str            # "", "previous-plan" or "brake"
 
 
+def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution]) -> TickResult:
+    """No usable solution this tick: the previous plan's control for now, else brake."""
+    N, T = memory.commands.shape[:2]
+    age = memory.age + 1
+    if memory.valid and age < T:
+        command = np.clip(memory.commands[:, age],
+                          [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
+        return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
+    return TickResult(brake_command(N, limits), PlanMemory.empty(N, T), solution, False, "brake")
+
+
+def success_tick(solution: OcpSolution) -> TickResult:
+    """Apply u_0 of a successful solve and remember the plan."""
+    memory = PlanMemory(True, 0, solution.states, solution.commands)
+    return TickResult(solution.commands[:, 0].copy(), memory, solution, True, "")
+
+
 def receding_horizon_tick(x_init: np.ndarray, memory: PlanMemory, limits: LimitsConfig,
                           dt: float, solve: Callable[[np.ndarray, Optional[tuple]], OcpSolution]
                           ) -> TickResult:
     """One MPC tick around ``solve(x_init, warm_start_or_None)`` (None: start from references)."""
-    N = len(x_init)
-    age = memory.age + 1
-    warm = shifted_guess(memory, x_init, age, dt) if memory.valid else None
+    warm = (shifted_guess(memory.states, memory.commands, x_init, memory.age + 1, dt)
+            if memory.valid else None)
     solution = solve(x_init, warm)
     if not solution.success and warm is not None:
         # The shifted plan can lead the solver astray; retry once from the references.
         retry = solve(x_init, None)
         solution = dc.replace(retry, solve_time=retry.solve_time + solution.solve_time)
     if solution.success:
-        new_memory = PlanMemory(True, 0, solution.states, solution.commands)
-        return TickResult(solution.commands[:, 0].copy(), new_memory, solution, True, "")
-    T = memory.commands.shape[1]
-    if memory.valid and age < T:
-        command = np.clip(memory.commands[:, age],
-                          [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
-        return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
-    return TickResult(brake_command(N, limits), PlanMemory.empty(N, T), solution, False, "brake")
+        return success_tick(solution)
+    return fallback_tick(memory, limits, solution)

@@ -8,7 +8,10 @@ sparsity (DESIGN.md section 7). The program is built once per problem size; each
 initial state bounds, the cost coefficients and the references inside the callbacks change.
 
 Coupling constraints, for k = 1..T (x_0 is fixed, so a constraint at k = 0 could only make an
-already-violated start infeasible):
+already-violated start infeasible). When a pair is already closer than the margin (an
+irrational agent cut in, or tracking error), the margin demanded at step k ramps back from
+the current distance at one robot's top speed, min(margin, d_0 - 0.02 + v_max dt k), so the
+problem stays feasible instead of failing every tick until the pair separates:
 
 * ``"distance"`` (baseline, eq. potential_BASE): ||p^i_k - p^j_k||^2 >= d_min^2 for i < j.
 * ``"homotopy"`` (eq. potential_nom, g_h^{ij}): for every ordered pair i != j,
@@ -132,8 +135,12 @@ def _distance_callback(horizon: int):
 
 
 def homotopy_constraint_values(p_i: np.ndarray, p_j: np.ndarray, tau_i: np.ndarray,
-                               beta_r: float, eps: float):
-    """g_h^{ij}_k for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j)."""
+                               beta_r, eps: float):
+    """g_h^{ij}_k for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j).
+
+    ``beta_r`` is the margin beta_o r_o, a scalar or one value per k.
+    """
+    beta_r = np.asarray(beta_r, dtype=float)
     d = p_j - tau_i
     n = np.linalg.norm(d, axis=1)
     q = n + eps
@@ -141,20 +148,21 @@ def homotopy_constraint_values(p_i: np.ndarray, p_j: np.ndarray, tau_i: np.ndarr
     e = p_i - p_j
     g = np.einsum("ij,ij->i", a, e) + beta_r * np.einsum("ij,ij->i", a, a)
     # dA/dd = I/q - d d^T / (n q^2)  (symmetric); dg/dA = e + 2 beta_r A.
-    w = e + 2.0 * beta_r * a
+    w = e + 2.0 * (beta_r[..., None] if beta_r.ndim else beta_r) * a
     n_safe = np.maximum(n, 1e-12)
     dg_dd = w / q[:, None] - d * (np.einsum("ij,ij->i", d, w) / (n_safe * q * q))[:, None]
     return g, a, -a + dg_dd
 
 
-def _homotopy_callback(horizon: int, tau_i: np.ndarray, beta_r: float, eps: float):
-    """g_h^{ij}_k <= 0, k = 1..T; ``tau_i`` (T, 2) is read at each call (updated in place)."""
+def _homotopy_callback(horizon: int, tau_i: np.ndarray, margin: np.ndarray, eps: float):
+    """g_h^{ij}_k <= 0, k = 1..T; ``tau_i`` (T, 2) and ``margin`` (T,) are read at each call
+    (the OCP updates them in place)."""
     T = horizon
     rows, cols = _pair_pattern(T)
 
     def value_and_jacobian(z):
         g, dgi, dgj = homotopy_constraint_values(
-            z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2), tau_i, beta_r, eps)
+            z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2), tau_i, margin, eps)
         return g, np.concatenate([dgi, dgj], axis=1).reshape(-1)
 
     return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
@@ -241,6 +249,9 @@ class PotentialGameOcp:
             b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
 
         self.pairs = []
+        self._pair_bindings = []
+        self._full_margin = game.min_distance if coupling == "distance" else beta_r
+        self._margins = []  # per pair, (T,) margin at k = 1..T, updated in place
         for i in range(N):
             for j in range(N):
                 if i == j or (coupling == "distance" and j < i):
@@ -250,11 +261,15 @@ class PotentialGameOcp:
                     fn, rows, cols = _distance_callback(T)
                     lb, ub = np.full(T, game.min_distance ** 2), np.full(T, np.inf)
                 else:
-                    fn, rows, cols = _homotopy_callback(T, self._tau[i], beta_r, epsilon)
+                    margin = np.full(T, float(beta_r))
+                    self._margins.append(margin)
+                    fn, rows, cols = _homotopy_callback(T, self._tau[i], margin, epsilon)
                     lb, ub = np.full(T, -np.inf), np.zeros(T)
                 b = prog.AddConstraint(fn, lb, ub, z, f"{coupling}_{i}_{j}")
                 b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
                 self.pairs.append((i, j))
+                self._pair_bindings.append(b)
+        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
 
         # Index of every variable in the program's decision vector, for fast warm starts.
         self._x_index = np.array([prog.FindDecisionVariableIndices(self.X[i].reshape(-1))
@@ -291,6 +306,13 @@ class PotentialGameOcp:
             self._tracking[i].evaluator().UpdateCoefficients(
                 np.diag(diag), (-2.0 * wk * r).reshape(-1), float(np.sum(wk * r * r)), True)
         self._tau[:] = references[:, 1:, :]
+        for n, (i, j) in enumerate(self.pairs):
+            d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
+            margin = np.minimum(self._full_margin, max(d0 - 0.02, 0.0) + self._ramp)
+            if self.coupling == "distance":
+                self._pair_bindings[n].evaluator().set_bounds(margin ** 2, np.full(T, np.inf))
+            else:
+                self._margins[n][:] = margin
 
     def solve(self, x_init: np.ndarray, references: np.ndarray,
               initial_states: np.ndarray, initial_commands: np.ndarray) -> OcpSolution:

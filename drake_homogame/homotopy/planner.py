@@ -15,13 +15,16 @@ For agent i, the other agents are static disks of radius r at their current posi
   composite pair).
 * Steps 9-12: bounded enumeration of start -> goal paths, grouped by H-signature, shortest per
   class; a class whose shortest path loops fully around an obstacle (swept angle >= 2 pi) is
-  dropped, so per obstacle there are the straight class and the other side. Done as one shortest-path search over (node, partial class) states, so every class
-  reachable within ``max_path_edges`` edges gets its shortest path without listing all paths:
+  dropped, so per obstacle there are the straight class and the other side; so is a class
+  longer than ``max_length_ratio`` times the shortest one. Done as one shortest-path search
+  over (node, partial class) states, so every class reachable within ``max_path_edges``
+  edges gets its shortest path without listing all paths:
   the class of a partial path start -> ... -> v is its winding relative to the segment
   start -> v, and an edge u -> v adds the winding of the triangle (start, u, v).
 * Steps 13-15: B-spline smoothing (scipy ``splprep``, degree D_sp, smoothing S_sp) and
-  discretization along arc length at v_ref * dt. A smoothed path that would enter a disk or
-  change class is smoothed less, and in the end replaced by the polyline itself.
+  discretization along arc length at v_ref * dt. A smoothed path that would enter a disk,
+  change class or turn so tightly that its points bunch up is smoothed more or less, and in
+  the end replaced by the polyline itself (points exactly v_ref * dt apart).
 * Step 18: the joint set is the Cartesian product of the per-agent sets; it is never built
   here (see ``prefilter``).
 
@@ -339,7 +342,8 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
                                   _readonly(polyline), float(np.linalg.norm(goal - positions[i])),
                                   clear=False))
     paths.sort(key=lambda p: p.length)
-    return paths
+    limit = params.max_length_ratio * paths[0].length
+    return [p for p in paths if p.length <= limit + 1e-9]
 
 
 def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,

@@ -1,37 +1,37 @@
-"""PotentialGameMpc: the receding-horizon game controller as a Drake system."""
+"""PotentialGameMpc: a receding-horizon potential game as a Drake system."""
 
 from __future__ import annotations
 
 import time
 
 import numpy as np
+from pydrake.common.value import Value
 from pydrake.systems.framework import EventStatus, LeafSystem
 
-from ..config import LimitsConfig
 from ..dynamics import INPUT_SIZE, STATE_SIZE
-from ..game.mpc import PlanMemory, receding_horizon_tick
 
 
 class PotentialGameMpc(LeafSystem):
-    """Periodic discrete update every dt: one ``receding_horizon_tick`` of ``game``.
+    """Periodic discrete update every dt: one ``game.step``.
 
-    Input ``joint_state`` (3N). Outputs ``command`` (2N, zero-order hold) and ``diagnostics``
-    (``game.diagnostic_fields``), both state output ports. The previous plan (warm start and
-    fallback) lives in discrete state, so the system itself keeps no run-time data; it holds
-    only the pre-built program inside ``game``. No solve happens in an output calc.
+    Inputs ``joint_state`` (3N) and, for games that need it, ``plan`` (the HomotopyPlanner's
+    Pi_top, abstract). Outputs ``command`` (2N, zero-order hold) and ``diagnostics``
+    (``game.diagnostic_fields``), both state output ports. The game's memory (previous plan,
+    warm starts, previous homotopy class) lives in discrete state, so the system keeps no
+    run-time data; ``game`` holds only the pre-built program. No solve in an output calc.
     """
 
-    def __init__(self, game, limits: LimitsConfig, dt: float):
+    def __init__(self, game, dt: float):
         super().__init__()
         self.game = game
-        self._limits = limits
-        self._dt = dt
-        N, T = game.num_agents, game.ocp.horizon
-        self._N, self._T = N, T
+        N = self._N = game.num_agents
         self.diagnostic_fields = tuple(game.diagnostic_fields)
+        self._cumulative = [self.diagnostic_fields.index(f) for f in game.cumulative_fields]
         self._joint_state = self.DeclareVectorInputPort("joint_state", STATE_SIZE * N)
+        self._plan = (self.DeclareAbstractInputPort("plan", Value[object](None))
+                      if game.needs_plan else None)
         self._command = self.DeclareDiscreteState(INPUT_SIZE * N)
-        self._memory = self.DeclareDiscreteState(PlanMemory.empty(N, T).pack())
+        self._memory = self.DeclareDiscreteState(game.initial_memory())
         self._diagnostics = self.DeclareDiscreteState(len(self.diagnostic_fields))
         self.DeclareStateOutputPort("command", self._command)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
@@ -40,20 +40,15 @@ class PotentialGameMpc(LeafSystem):
     def _tick(self, context, discrete_state):
         start = time.perf_counter()
         x = self._joint_state.Eval(context).reshape(self._N, STATE_SIZE)
-        memory = PlanMemory.unpack(context.get_discrete_state(self._memory).value(), self._N, self._T)
-        previous = dict(zip(self.diagnostic_fields,
-                            context.get_discrete_state(self._diagnostics).value()))
-        tick = receding_horizon_tick(x, memory, self._limits, self._dt, self.game.solve)
-        failures = previous.get("failures", 0.0) + (0.0 if tick.solved else 1.0)
-        values = {
-            "game_ms": 1e3 * tick.solution.solve_time if tick.solution else 0.0,
-            "total_ms": 1e3 * (time.perf_counter() - start),
-            "status": float(tick.solution.status) if tick.solution else 0.0,
-            "solved": float(tick.solved),
-            "failures": failures,
-        }
-        discrete_state.get_mutable_vector(self._command).SetFromVector(tick.command.reshape(-1))
-        discrete_state.get_mutable_vector(self._memory).SetFromVector(tick.memory.pack())
-        discrete_state.get_mutable_vector(self._diagnostics).SetFromVector(
-            np.array([values[f] for f in self.diagnostic_fields]))
+        plan = self._plan.Eval(context) if self._plan is not None else None
+        memory = context.get_discrete_state(self._memory).value()
+        command, memory, diag = self.game.step(x, memory, plan)
+        diag["total_ms"] = 1e3 * (time.perf_counter() - start) + diag.get("planner_ms", 0.0) \
+            + diag.get("prefilter_ms", 0.0)
+        values = np.array([diag[f] for f in self.diagnostic_fields])
+        previous = context.get_discrete_state(self._diagnostics).value()
+        values[self._cumulative] += previous[self._cumulative]
+        discrete_state.get_mutable_vector(self._command).SetFromVector(command.reshape(-1))
+        discrete_state.get_mutable_vector(self._memory).SetFromVector(memory)
+        discrete_state.get_mutable_vector(self._diagnostics).SetFromVector(values)
         return EventStatus.Succeeded()

@@ -1,0 +1,152 @@
+"""The homotopy-guided potential game (paper eq. potential_nom, lambda_penalty), one MPC tick.
+
+For every candidate of Pi_top (this tick's plan):
+
+1. time-indexed references tau^i from each agent's candidate path (``references``);
+2. the OCP with the homotopy-enforcing constraints g_h^{ij} for every ordered pair;
+3. its cost Phi_h plus the switching penalty lambda = lambda_pen * #{i : H_p^i is the class of
+   agent i in some candidate of Pi_top, and this candidate's class H_c^i != H_p^i}, with H_p
+   the joint class selected at the previous tick.
+
+The cheapest feasible candidate is applied (its u_0). Each candidate is warm-started from
+last tick's solution of the same joint class when there is one, else from its references.
+Infeasible candidates are skipped; if all fail, the MPC falls back (``mpc.fallback_tick``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..config import Scenario
+from ..references import time_indexed_reference
+from .mpc import Packer, PlanMemory, fallback_tick, shifted_guess, success_tick
+from .ocp import PotentialGameOcp
+
+
+def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | None,
+                      available: list[set], lambda_pen: float) -> float:
+    """lambda of eq. (lambda_penalty): lambda_pen per agent that leaves a still-available class."""
+    if previous_class is None:
+        return 0.0
+    n = 0
+    for i, (c, p) in enumerate(zip(candidate_class, previous_class)):
+        if tuple(p) in available[i] and tuple(c) != tuple(p):
+            n += 1
+    return n * lambda_pen
+
+
+class HomotopyGame:
+    """Solves the potential game for each candidate of Pi_top and keeps the cheapest."""
+
+    needs_plan = True
+    cumulative_fields = ("failures", "class_switches")
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        N = self.num_agents = scenario.num_agents
+        T = self.horizon = scenario.control.horizon
+        self.K = K = scenario.prefilter.top_k
+        h = scenario.homotopy
+        self.ocp = PotentialGameOcp(N, scenario.control, scenario.limits, scenario.weights,
+                                    scenario.game, coupling="homotopy",
+                                    beta_r=h.beta_o * h.r_o, epsilon=h.epsilon)
+        C = max(N - 1, 1)
+        self._packer = Packer({
+            **PlanMemory.shapes(N, T),
+            "has_previous": (1,), "previous_class": (N, C),
+            "cache_age": (1,), "cache_valid": (K,), "cache_class": (K, N, C),
+            "cache_states": (K, N, T + 1, 3), "cache_commands": (K, N, T, 2),
+        })
+        self.memory_size = self._packer.size
+        self.diagnostic_fields = (
+            "planner_ms", "prefilter_ms", "game_ms", "total_ms", "status", "solved", "failures",
+            "class_switches", "selected", "feasible", "num_valid",
+            *[f"cost_{k}" for k in range(K)], *[f"penalty_{k}" for k in range(K)],
+            *[f"status_{k}" for k in range(K)])
+
+    def initial_memory(self) -> np.ndarray:
+        empty = PlanMemory.empty(self.num_agents, self.horizon)
+        return self._packer.pack(**empty.as_arrays())
+
+    def references(self, x: np.ndarray, candidate) -> np.ndarray:
+        """tau (N, T+1, 2) along the candidate's paths from each agent's progress."""
+        c = self.scenario.control
+        return np.stack([time_indexed_reference(p.points, x[i], c.v_ref, c.dt, c.horizon)
+                         for i, p in enumerate(candidate.paths)])
+
+    def candidate_class(self, candidate) -> np.ndarray:
+        """The joint class as an (N, N-1) array of codes."""
+        return np.array([p.codes if p.codes else (0,) for p in candidate.paths], dtype=float)
+
+    def step(self, x: np.ndarray, memory: np.ndarray, plan):
+        s = self.scenario
+        K = self.K
+        m = self._packer.unpack(memory)
+        previous = PlanMemory.from_arrays(m)
+        previous_class = m["previous_class"] if m["has_previous"][0] > 0.5 else None
+        candidates = list(plan.top)[:K] if plan is not None else []
+        classes = [self.candidate_class(c) for c in candidates]
+        available = [{tuple(cl[i]) for cl in classes} for i in range(self.num_agents)]
+        cache_age = int(round(m["cache_age"][0]))
+
+        costs = np.full(K, np.inf)
+        penalties = np.zeros(K)
+        statuses = np.zeros(K)
+        solutions = [None] * K
+        game_time = 0.0
+        for k, (cand, cls) in enumerate(zip(candidates, classes)):
+            refs = self.references(x, cand)
+            warm = None
+            for slot in np.flatnonzero(m["cache_valid"] > 0.5):
+                if np.array_equal(m["cache_class"][slot], cls):
+                    warm = shifted_guess(m["cache_states"][slot], m["cache_commands"][slot], x,
+                                         cache_age + 1, s.control.dt)
+                    break
+            if warm is None:
+                warm = self.ocp.guess_from_references(x, refs)
+            sol = self.ocp.solve(x, refs, *warm)
+            game_time += sol.solve_time
+            statuses[k] = sol.status
+            penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
+            if sol.success:
+                solutions[k] = sol
+                costs[k] = sol.cost + penalties[k]
+        feasible = int(np.isfinite(costs).sum())
+        diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
+                "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,
+                "game_ms": 1e3 * game_time, "num_valid": float(plan.num_valid if plan else 0),
+                "feasible": float(feasible),
+                **{f"cost_{k}": float(costs[k]) for k in range(K)},
+                **{f"penalty_{k}": float(penalties[k]) for k in range(K)},
+                **{f"status_{k}": float(statuses[k]) for k in range(K)}}
+
+        if feasible == 0:
+            tick = fallback_tick(previous, s.limits, None)
+            m_new = dict(m, **tick.memory.as_arrays())
+            m_new["cache_age"] = [cache_age + 1]
+            diag.update(status=float(statuses[0]) if candidates else 0.0, solved=0.0,
+                        failures=1.0, class_switches=0.0, selected=-1.0)
+            return tick.command, self._packer.pack(**m_new), diag
+
+        best = int(np.argmin(costs))
+        tick = success_tick(solutions[best])
+        selected = classes[best]
+        switches = 0 if previous_class is None else int(
+            sum(tuple(a) != tuple(b) for a, b in zip(selected, previous_class)))
+        cache_valid = np.zeros(K)
+        cache_class = np.zeros_like(m["cache_class"])
+        cache_states = np.zeros_like(m["cache_states"])
+        cache_commands = np.zeros_like(m["cache_commands"])
+        for k, sol in enumerate(solutions):
+            if sol is not None:
+                cache_valid[k] = 1.0
+                cache_class[k] = classes[k]
+                cache_states[k] = sol.states
+                cache_commands[k] = sol.commands
+        memory = self._packer.pack(
+            **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
+            cache_age=[0.0], cache_valid=cache_valid, cache_class=cache_class,
+            cache_states=cache_states, cache_commands=cache_commands)
+        diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
+                    class_switches=float(switches), selected=float(best))
+        return tick.command, memory, diag
