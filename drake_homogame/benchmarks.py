@@ -10,7 +10,7 @@ import numpy as np
 
 from .config import Scenario
 from .homotopy import homotopy_plan
-from .scenarios import random_agents
+from .scenarios import along_straight_lines, random_agents
 
 
 def _stats(values) -> dict:
@@ -28,10 +28,8 @@ def planning_configuration(num_agents: int, seed: int):
     congested middle.
     """
     agents = random_agents(num_agents, seed)
-    starts = np.array([a.start[:2] for a in agents])
-    goals = np.array([a.goal for a in agents])
     f = np.random.default_rng(seed + 10_000).uniform(0.0, 0.5)
-    return starts + f * (goals - starts), goals
+    return along_straight_lines(agents, f), np.array([a.goal for a in agents])
 
 
 def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -> dict:

@@ -118,12 +118,15 @@ def cmd_homotopy(args) -> int:
     from .homotopy import homotopy_plan, plan_to_dict
     from .homotopy.prefilter import prefilter_top_k, scoring_tables
     from .plotting import plot_homotopy_paths, plot_joint_combinations
+    from .scenarios import along_straight_lines
 
     scenario = _load(args)
     out = Path(args.out or f"out/{resolve_scenario(args.scenario).stem}_homotopy")
     out.mkdir(parents=True, exist_ok=True)
     c = scenario.control
-    positions = np.array([a.start[:2] for a in scenario.agents])
+    if not 0.0 <= args.progress < 1.0:
+        raise ScenarioError(f"--progress: must be in [0, 1), got {args.progress}")
+    positions = along_straight_lines(scenario.agents, args.progress)
     goals = np.array([a.goal for a in scenario.agents])
     plan = homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
     names = scenario.agent_names
@@ -191,10 +194,12 @@ def build_parser() -> argparse.ArgumentParser:
     dia.add_argument("--out", help="output file (default: print to stdout)")
     dia.set_defaults(func=cmd_diagram)
 
-    hom = sub.add_parser("homotopy", help="plan homotopy classes at the scenario's start; draw them, write paths.json")
+    hom = sub.add_parser("homotopy", help="plan homotopy classes (at the starts, or --progress along); draw them, write paths.json")
     hom.add_argument("scenario", nargs="?", help=scenario_help)
     hom.add_argument("--out", help="output folder (default: out/<scenario>_homotopy)")
     hom.add_argument("--index", type=int, help="resample index s of the ranking figure (default P/2)")
+    hom.add_argument("--progress", type=float, default=0.0,
+                     help="plan with every agent this fraction along its straight line (default 0: at the starts)")
     hom.set_defaults(func=cmd_homotopy)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")

@@ -147,6 +147,10 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None) -> Si
         states = np.vstack([states, final]) if len(states) else final[None]
     ctimes, commands = log(handles.command_logger)
     _, diag = log(handles.diagnostics_logger)
+    # A logger samples at t the controller state before that instant's tick: the sample at
+    # t = 0 is the initial state and the one at t + dt holds the tick of t. Stamp each tick's
+    # command and diagnostics with the tick's own time.
+    ctimes, commands, diag = ctimes[1:] - scenario.control.dt, commands[1:], diag[1:]
     fields = handles.controller.diagnostic_fields
     return SimulationResult(
         scenario=scenario, controller=scenario.controller, times=times,

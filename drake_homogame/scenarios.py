@@ -51,3 +51,10 @@ def random_scenario(num_agents: int, seed: int, base: Scenario | None = None) ->
     scenario = copy.deepcopy(base) if base is not None else Scenario()
     scenario.agents = random_agents(num_agents, seed)
     return validate_scenario(scenario)
+
+
+def along_straight_lines(agents, fraction: float) -> np.ndarray:
+    """Positions (N, 2) a ``fraction`` of the way from each agent's start to its goal."""
+    starts = np.array([a.start[:2] for a in agents], dtype=float)
+    goals = np.array([a.goal for a in agents], dtype=float)
+    return starts + fraction * (goals - starts)

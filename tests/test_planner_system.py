@@ -30,7 +30,7 @@ def test_planner_system_outputs_top_k_without_feedthrough(crossing):
 
 
 def test_homotopy_command_writes_paths_json_and_figures(tmp_path, capsys):
-    assert main(["homotopy", "--out", str(tmp_path)]) == 0
+    assert main(["homotopy", "--progress", "0.4", "--out", str(tmp_path)]) == 0
     data = json.loads((tmp_path / "paths.json").read_text())
     assert [a["name"] for a in data["agents"]] == ["R1", "R2", "R3"]
     for agent in data["agents"]:
