@@ -18,7 +18,7 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
-CONTROLLERS = ("homotopy", "baseline")
+CONTROLLERS = ("homotopy", "baseline", "nh-orca")
 SOLVERS = ("snopt", "ipopt")
 
 
@@ -113,6 +113,24 @@ class HomotopyConfig:
 
 
 @dc.dataclass
+class OrcaConfig:
+    """NH-ORCA baseline (paper section V): r_ORCA = 0.45 m, tracking error E = 0.05 m (so
+    r_eff = 0.5 m), tracking time T_t = 0.5 s. Unstated, our choices: ORCA time horizon tau,
+    neighbour search, the radius within which the preferred speed ramps down to the goal, and
+    the size of the seeded random perturbation of preferred velocities that breaks symmetry."""
+
+    radius: float = 0.45
+    tracking_error: float = 0.05
+    tracking_time: float = 0.5
+    time_horizon: float = 3.0
+    neighbor_dist: float = 10.0
+    max_neighbors: int = 10
+    slow_radius: float = 0.5
+    perturbation: float = 1e-3
+    seed: int = 0
+
+
+@dc.dataclass
 class PlannerConfig:
     """Homotopy planner (Algorithm 1); the paper leaves these unstated, our choices:
 
@@ -167,6 +185,7 @@ class Scenario:
     weights: WeightsConfig = dc.field(default_factory=WeightsConfig)
     game: GameConfig = dc.field(default_factory=GameConfig)
     homotopy: HomotopyConfig = dc.field(default_factory=HomotopyConfig)
+    orca: OrcaConfig = dc.field(default_factory=OrcaConfig)
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     prefilter: PrefilterConfig = dc.field(default_factory=PrefilterConfig)
     simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
@@ -312,6 +331,12 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol"):
         _require_positive(getattr(game, field), f"game.{field}")
+    orca = scenario.orca
+    for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",
+                  "max_neighbors", "slow_radius"):
+        _require_positive(getattr(orca, field), f"orca.{field}")
+    if orca.perturbation < 0:
+        raise ScenarioError(f"orca.perturbation: must be non-negative, got {orca.perturbation}")
     hom = scenario.homotopy
     for field in ("beta_o", "r_o", "epsilon"):
         _require_positive(getattr(hom, field), f"homotopy.{field}")

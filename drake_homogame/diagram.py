@@ -23,6 +23,7 @@ from .dynamics import INPUT_SIZE, STATE_SIZE
 from .game.baseline import BaselineGame
 from .game.homotopy_game import HomotopyGame
 from .systems import PotentialGameMpc, ScriptedAgent, UnicycleRobot
+from .systems.nh_orca import NhOrcaController
 from .systems.planner import HomotopyPlanner
 
 CONTROLLER_NAME = "controller"
@@ -36,6 +37,8 @@ def make_game(scenario: Scenario):
 
 def make_controller_system(scenario: Scenario):
     """The controller LeafSystem for ``scenario.controller``; ports joint_state -> command."""
+    if scenario.controller == "nh-orca":
+        return NhOrcaController(scenario)
     return PotentialGameMpc(make_game(scenario), scenario.control.dt)
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-TIMING_FIELDS = ("planner_ms", "prefilter_ms", "game_ms", "total_ms")
+TIMING_FIELDS = ("planner_ms", "prefilter_ms", "game_ms", "orca_ms", "total_ms")
 
 
 def _pair_distances(states: np.ndarray) -> np.ndarray:
