@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 from pathlib import Path
 
@@ -42,6 +43,16 @@ def write_trajectories_csv(result, path: Path) -> None:
 
 
 def _load(args):
+    if getattr(args, "seed", None) is not None:
+        from .scenarios import random_scenario
+        if args.scenario:
+            raise ScenarioError("--seed: give a scenario file or --seed/--agents, not both")
+        if args.agents < 2:
+            raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
+        scenario = random_scenario(args.agents, args.seed)
+        if getattr(args, "controller", None):
+            scenario.controller = args.controller
+        return scenario
     scenario = load_scenario(resolve_scenario(args.scenario))
     if getattr(args, "controller", None):
         scenario.controller = args.controller
@@ -66,8 +77,8 @@ def cmd_run(args) -> int:
     from .plotting import animate_trajectories, plot_trajectories
 
     scenario = _load(args)
-    path = resolve_scenario(args.scenario)
-    out = Path(args.out or f"out/{path.stem}_{scenario.controller}")
+    stem = f"random{args.agents}_seed{args.seed}" if args.seed is not None else resolve_scenario(args.scenario).stem
+    out = Path(args.out or f"out/{stem}_{scenario.controller}")
     result = _run_and_save(scenario, out)
     written = [out / "metrics.json", out / "trajectories.csv",
                plot_trajectories(result, out / "trajectories.png")]
@@ -167,6 +178,34 @@ def cmd_bench_planner(args) -> int:
     return 0
 
 
+def cmd_benchmark(args) -> int:
+    from . import evaluation
+
+    if args.trials < 1:
+        raise ScenarioError(f"--trials: must be positive, got {args.trials}")
+    if args.workers < 1:
+        raise ScenarioError(f"--workers: must be positive, got {args.workers}")
+    if any(n < 2 for n in args.agents):
+        raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
+    out = Path(args.out or f"out/benchmark_{args.which}")
+    common = dict(workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if args.which == "table1":
+        r = evaluation.run_table1(args.trials, args.agents[0], out, controllers=args.controllers,
+                                  time_limit=args.time_limit, **common)
+    elif args.which == "irrational":
+        r = evaluation.run_irrational(resolve_scenario("irrational_crossing"), out,
+                                      controllers=args.controllers, **common)
+    elif args.which == "stress":
+        r = evaluation.run_stress(args.trials, args.agents, out, time_limit=args.time_limit, **common)
+    elif args.which == "timing":
+        r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0, **common)
+    else:
+        r = evaluation.run_prefilter_rank(args.trials, args.agents, out, **common)
+    print(r["markdown"])
+    print(f"results in {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="homogame",
@@ -180,6 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
     run.add_argument("--out", help="output folder (default: out/<scenario>_<controller>)")
     run.add_argument("--gif", action="store_true", help="also write an animated GIF")
+    run.add_argument("--seed", type=int, help="run the seeded random scenario of the benchmarks instead")
+    run.add_argument("--agents", type=int, default=3, help="agents of the --seed scenario (default 3)")
     run.set_defaults(func=cmd_run)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario; side-by-side figure")
@@ -202,6 +243,20 @@ def build_parser() -> argparse.ArgumentParser:
                      help="plan with every agent this fraction along its straight line (default 0: at the starts)")
     hom.set_defaults(func=cmd_homotopy)
 
+    bm = sub.add_parser("benchmark", help="the paper's experiments: table1, irrational, prefilter-rank, timing, stress")
+    bm.add_argument("which", choices=["table1", "irrational", "prefilter-rank", "timing", "stress"])
+    bm.add_argument("--trials", type=int, default=100)
+    bm.add_argument("--agents", type=int, nargs="+", default=None,
+                    help="agent counts (table1 uses the first; default 3, or 3 4 5 6 for timing)")
+    bm.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
+    bm.add_argument("--out", help="output folder (default: out/benchmark_<which>)")
+    bm.add_argument("--workers", type=int, default=os.cpu_count() or 1,
+                    help="local worker processes (default: all cores)")
+    bm.add_argument("--scheduler", help="run on a Dask cluster instead, e.g. tcp://HOST:8786")
+    bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
+    bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
+    bm.set_defaults(func=cmd_benchmark)
+
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")
     bp.add_argument("--agents", type=int, nargs="+", default=[3, 4, 5, 6])
     bp.add_argument("--trials", type=int, default=100)
@@ -213,6 +268,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if getattr(args, "command", None) == "benchmark" and args.agents is None:
+        args.agents = {"timing": [3, 4, 5, 6], "prefilter-rank": [3, 4, 5], "stress": [3, 4, 5]}.get(args.which, [3])
     try:
         return args.func(args)
     except ScenarioError as exc:

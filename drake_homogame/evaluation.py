@@ -1,0 +1,520 @@
+"""The paper's experiments as resumable, parallel job sweeps (Table I, stress, Table II, Exp. 1).
+
+A job is a plain dict (picklable, JSON-able); ``run_job`` turns it into a result dict and never
+raises: an exception inside a run is caught and recorded with its traceback. ``execute`` runs
+jobs in this process, in a local process pool (one process per worker, BLAS threads pinned to
+1) or on a Dask cluster, and appends every finished result to a JSON-lines file at once, so an
+interrupted sweep resumed with ``resume=True`` redoes only the missing jobs. Every job is
+seeded, so results do not depend on the number of workers or their order.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import traceback
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+
+import numpy as np
+
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def job_key(job: dict) -> str:
+    return "|".join(f"{k}={job[k]}" for k in sorted(job) if k not in ("keep_trajectory", "keep_ticks"))
+
+
+def _pin_threads() -> None:
+    for name in THREAD_VARIABLES:
+        os.environ[name] = "1"
+    try:
+        from threadpoolctl import threadpool_limits
+        threadpool_limits(1)
+    except ImportError:  # pragma: no cover - optional
+        pass
+
+
+def _scenario_for(job: dict):
+    from .config import load_scenario
+    from .scenarios import random_scenario
+
+    if job.get("scenario"):
+        scenario = load_scenario(job["scenario"])
+    else:
+        scenario = random_scenario(int(job["agents"]), int(job["seed"]))
+    scenario.controller = job["controller"]
+    if job.get("time_limit"):
+        scenario.simulation.time_limit = float(job["time_limit"])
+    return scenario
+
+
+def _run_simulation(job: dict) -> dict:
+    from .diagram import simulate
+    from .metrics import compute_metrics
+
+    result = simulate(_scenario_for(job))
+    out = {"metrics": compute_metrics(result)}
+    if job.get("keep_trajectory"):
+        out["trajectory"] = {"times": np.round(result.times, 3).tolist(),
+                             "states": np.round(result.states, 4).tolist()}
+    if job.get("keep_ticks"):
+        out["ticks"] = {f: np.round(v, 4).tolist() for f, v in result.diagnostics.items()
+                        if f.endswith("_ms")}
+    return out
+
+
+def _run_prefilter_rank(job: dict) -> dict:
+    from .benchmarks import planning_configuration
+    from .config import Scenario
+    from .game.homotopy_game import HomotopyGame
+    from .homotopy import plan_all, prefilter_top_k
+    from .scenarios import random_agents
+
+    s = Scenario()
+    s.agents = random_agents(int(job["agents"]), int(job["seed"]))
+    c = s.control
+    positions, goals = planning_configuration(int(job["agents"]), int(job["seed"]))
+    heading = np.arctan2(goals[:, 1] - positions[:, 1], goals[:, 0] - positions[:, 0])
+    x = np.column_stack([positions, heading])
+    per_agent = plan_all(positions, goals, s.planner, c.v_ref * c.dt)
+    ranked = prefilter_top_k(per_agent, s.prefilter, c.dt, k=int(np.prod([len(p) for p in per_agent])))
+    game = HomotopyGame(s)
+    costs = []
+    for cand in ranked:
+        refs = game.references(x, cand)
+        sol = game.ocp.solve(x, refs, *game.ocp.guess_from_references(x, refs))
+        costs.append(sol.cost if sol.success else float("inf"))
+    costs = np.array(costs)
+    best = int(np.argmin(costs)) if np.isfinite(costs).any() else -1
+    return {"num_valid": len(ranked), "feasible": int(np.isfinite(costs).sum()),
+            "best_rank": best + 1 if best >= 0 else None}
+
+
+def run_job(job: dict) -> dict:
+    """Run one job; never raises. The result carries the job, its key and a status."""
+    out = {"key": job_key(job), "job": job}
+    try:
+        if job["kind"] == "prefilter-rank":
+            out.update(_run_prefilter_rank(job))
+        else:
+            out.update(_run_simulation(job))
+        out["status"] = "ok"
+    except Exception as exc:  # recorded, the sweep goes on
+        out["status"] = "crash"
+        out["error"] = f"{type(exc).__name__}: {exc}"
+        out["traceback"] = traceback.format_exc()
+    return out
+
+
+def load_results(path: Path) -> dict:
+    """Finished results by key; a torn last line (interrupted write) is ignored."""
+    done = {}
+    if path.exists():
+        for line in path.read_text().splitlines():
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError:
+                continue
+            done[r["key"]] = r
+    return done
+
+
+def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | None = None,
+            resume: bool = False, progress: bool = True, description: str = "jobs") -> list:
+    """Run the jobs not yet in ``results_path``; return all results in job order.
+
+    Ctrl-C stops the sweep; what finished is already on disk and is returned.
+    """
+    results_path = Path(results_path)
+    results_path.parent.mkdir(parents=True, exist_ok=True)
+    done = load_results(results_path) if resume else {}
+    if not resume:
+        results_path.write_text("")
+    todo = [j for j in jobs if job_key(j) not in done]
+    bar = None
+    if progress and todo:
+        from tqdm import tqdm
+        bar = tqdm(total=len(todo), desc=description, unit="run")
+
+    def record(result):
+        done[result["key"]] = result
+        with open(results_path, "a") as f:
+            f.write(json.dumps(result) + "\n")
+        if bar is not None:
+            bar.update(1)
+
+    try:
+        if scheduler:
+            from dask.distributed import Client
+            from dask.distributed import as_completed as dask_completed
+            with Client(scheduler) as client:
+                futures = client.map(run_job, todo, pure=False)
+                for future in dask_completed(futures):
+                    record(future.result())
+        elif workers <= 1:
+            for job in todo:
+                record(run_job(job))
+        else:
+            with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                     initializer=_pin_threads) as pool:
+                futures = [pool.submit(run_job, j) for j in todo]
+                try:
+                    for future in as_completed(futures):
+                        record(future.result())
+                except KeyboardInterrupt:
+                    for f in futures:
+                        f.cancel()
+                    raise
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: {len(done)} of {len(jobs)} results are in {results_path}; "
+              f"rerun with --resume for the rest")
+    finally:
+        if bar is not None:
+            bar.close()
+    return [done[job_key(j)] for j in jobs if job_key(j) in done]
+
+
+# --------------------------------------------------------------------------------------
+# Table I
+# --------------------------------------------------------------------------------------
+
+
+def table1_jobs(trials: int, agents: int, controllers, time_limit=None, first_seed: int = 0) -> list:
+    return [{"kind": "run", "controller": c, "agents": agents, "seed": first_seed + t,
+             "time_limit": time_limit, "keep_trajectory": t == 0}
+            for t in range(trials) for c in controllers]
+
+
+def _mean_std(values) -> dict:
+    v = np.asarray([x for x in values if x is not None], dtype=float)
+    if v.size == 0:
+        return {"mean": None, "std": None, "n": 0}
+    return {"mean": float(v.mean()), "std": float(v.std()), "n": int(v.size)}
+
+
+def _relative(value, reference):
+    if value is None or reference in (None, 0):
+        return None
+    return 100.0 * (value - reference) / reference
+
+
+def table1_summary(results: list, controllers, reference: str = "baseline") -> dict:
+    """Per controller: means, relative % against ``reference``, wins and outcome counts."""
+    by = {c: [r for r in results if r["job"]["controller"] == c] for c in controllers}
+    summary = {}
+    for c, runs in by.items():
+        ok = [r for r in runs if r["status"] == "ok"]
+        agents = [a for r in ok for a in r["metrics"]["agents"] if not a["scripted"]]
+        summary[c] = {
+            "runs": len(runs),
+            "crashes": len(runs) - len(ok),
+            "success": sum(r["metrics"]["success"] for r in ok),
+            "collision_runs": sum(r["metrics"]["collisions"] > 0 for r in ok),
+            "timeout_runs": sum(not all(a["reached"] for a in r["metrics"]["agents"] if not a["scripted"]) for r in ok),
+            "solver_failure_runs": sum(r["metrics"]["solver_failures"] > 0 for r in ok),
+            "solver_failures": sum(r["metrics"]["solver_failures"] for r in ok),
+            "path_length": _mean_std(a["path_length"] for a in agents if a["reached"]),
+            "completion_time": _mean_std(a["completion_time"] for a in agents if a["reached"]),
+            "min_inter_agent_distance": _mean_std(r["metrics"]["min_inter_agent_distance"] for r in ok),
+            "mean_inter_agent_distance": _mean_std(r["metrics"]["mean_inter_agent_distance"] for r in ok),
+            "wins_shortest_path": 0.0,
+            "wins_fastest_time": 0.0,
+        }
+    # Wins per agent instance (seed, agent): among the controllers where it reached its goal,
+    # the shortest path / earliest arrival scores 1; a tie splits the point.
+    instances = {}
+    for c, runs in by.items():
+        for r in runs:
+            if r["status"] != "ok":
+                continue
+            for a in r["metrics"]["agents"]:
+                if a["reached"] and not a["scripted"]:
+                    instances.setdefault((r["job"]["seed"], a["name"]), {})[c] = a
+    for inst in instances.values():
+        for field, win in (("path_length", "wins_shortest_path"), ("completion_time", "wins_fastest_time")):
+            best = min(a[field] for a in inst.values())
+            winners = [c for c, a in inst.items() if a[field] <= best + 1e-9]
+            for c in winners:
+                summary[c][win] += 1.0 / len(winners)
+    if reference in summary:
+        ref = summary[reference]
+        for c, s in summary.items():
+            s["relative_%"] = {
+                k: _relative(s[k]["mean"], ref[k]["mean"])
+                for k in ("path_length", "completion_time", "min_inter_agent_distance", "mean_inter_agent_distance")}
+            s["relative_%"]["wins_shortest_path"] = _relative(s["wins_shortest_path"], ref["wins_shortest_path"])
+            s["relative_%"]["wins_fastest_time"] = _relative(s["wins_fastest_time"], ref["wins_fastest_time"])
+    return summary
+
+
+def _fmt(stat, rel=None, digits=2):
+    if stat["mean"] is None:
+        return "-"
+    text = f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
+    if rel is not None:
+        text += f" ({rel:+.1f}%)"
+    return text
+
+
+def table1_markdown(summary: dict, trials: int, agents: int) -> str:
+    lines = [f"Table I: {trials} seeded scenarios, {agents} agents (relative % against the baseline game)", "",
+             "| controller | path length [m] | min inter-agent dist [m] | mean inter-agent dist [m] | completion time [s] |",
+             "|---|---|---|---|---|"]
+    for c, s in summary.items():
+        rel = s.get("relative_%", {})
+        lines.append(f"| {c} | {_fmt(s['path_length'], rel.get('path_length'))} | "
+                     f"{_fmt(s['min_inter_agent_distance'], rel.get('min_inter_agent_distance'))} | "
+                     f"{_fmt(s['mean_inter_agent_distance'], rel.get('mean_inter_agent_distance'))} | "
+                     f"{_fmt(s['completion_time'], rel.get('completion_time'))} |")
+    lines += ["", "| controller | shortest-path wins | fastest-time wins | success | collision runs | "
+                  "timeout runs | runs with solver failures (failures) | crashes |",
+              "|---|---|---|---|---|---|---|---|"]
+    for c, s in summary.items():
+        lines.append(f"| {c} | {s['wins_shortest_path']:.1f} | {s['wins_fastest_time']:.1f} | "
+                     f"{s['success']}/{s['runs']} | {s['collision_runs']} | {s['timeout_runs']} | "
+                     f"{s['solver_failure_runs']} ({s['solver_failures']}) | {s['crashes']} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_runs_csv(results: list, path: Path) -> None:
+    import csv
+
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["seed", "agents", "controller", "status", "agent", "reached", "completion_time",
+                    "path_length", "run_success", "run_collisions", "run_solver_failures",
+                    "run_min_inter_agent_distance", "run_mean_inter_agent_distance"])
+        for r in results:
+            j = r["job"]
+            if r["status"] != "ok":
+                w.writerow([j["seed"], j["agents"], j["controller"], r["status"]] + [""] * 9)
+                continue
+            m = r["metrics"]
+            for a in m["agents"]:
+                w.writerow([j["seed"], j["agents"], j["controller"], "ok", a["name"], a["reached"],
+                            a["completion_time"], round(a["path_length"], 4), m["success"],
+                            m["collisions"], m["solver_failures"],
+                            round(m["min_inter_agent_distance"], 4), round(m["mean_inter_agent_distance"], 4)])
+
+
+def plot_table1(results: list, controllers, out: Path) -> list:
+    """Box plots of path length, completion time and minimum distance; the first scenario's
+    trajectories for every controller."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import draw_trajectories
+
+    ok = [r for r in results if r["status"] == "ok"]
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
+    series = {
+        "path length [m]": lambda r: [a["path_length"] for a in r["metrics"]["agents"] if a["reached"]],
+        "completion time [s]": lambda r: [a["completion_time"] for a in r["metrics"]["agents"] if a["reached"]],
+        "min inter-agent distance [m]": lambda r: [r["metrics"]["min_inter_agent_distance"]],
+    }
+    for ax, (label, get) in zip(axes, series.items()):
+        data = [[v for r in ok if r["job"]["controller"] == c for v in get(r)] for c in controllers]
+        ax.boxplot([d if d else [np.nan] for d in data], tick_labels=list(controllers))
+        ax.set_title(label)
+        ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    box = out / "table1_boxplots.png"
+    fig.savefig(box, dpi=110)
+    plt.close(fig)
+    written = [box]
+
+    firsts = [r for r in ok if r.get("trajectory")]
+    if firsts:
+        from types import SimpleNamespace
+
+        fig, axes = plt.subplots(1, len(firsts), figsize=(6 * len(firsts), 6), squeeze=False)
+        for ax, r in zip(axes.flat, firsts):
+            scenario = _scenario_for(r["job"])
+            fake = SimpleNamespace(scenario=scenario, controller=r["job"]["controller"],
+                                   times=np.array(r["trajectory"]["times"]),
+                                   states=np.array(r["trajectory"]["states"]))
+            draw_trajectories(ax, fake, title=f"{fake.controller} (seed {r['job']['seed']})")
+        fig.tight_layout()
+        traj = out / "table1_trajectories.png"
+        fig.savefig(traj, dpi=100)
+        plt.close(fig)
+        written.append(traj)
+    return written
+
+
+def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
+               workers: int = 1, scheduler=None, resume=False, time_limit=None, progress=True) -> dict:
+    out = Path(out)
+    jobs = table1_jobs(trials, agents, controllers, time_limit)
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "table1")
+    summary = table1_summary(results, controllers)
+    md = table1_markdown(summary, trials, agents)
+    (out / "table1.md").write_text(md)
+    (out / "table1.json").write_text(json.dumps({"trials": trials, "agents": agents, "summary": summary,
+                                                 "complete": len(results) == len(jobs)}, indent=2) + "\n")
+    write_runs_csv(results, out / "runs.csv")
+    plot_table1(results, controllers, out)
+    return {"markdown": md, "summary": summary, "results": results, "complete": len(results) == len(jobs)}
+
+
+# --------------------------------------------------------------------------------------
+# Irrational case, stress sweep, Table II, Experiment 1
+# --------------------------------------------------------------------------------------
+
+
+def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
+                   workers: int = 1, scheduler=None, resume=False, progress=True) -> dict:
+    """The irrational case for every controller: a side-by-side figure and an outcome table."""
+    out = Path(out)
+    jobs = [{"kind": "run", "controller": c, "scenario": str(scenario_path), "agents": 0, "seed": 0,
+             "keep_trajectory": True} for c in controllers]
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "irrational")
+    lines = ["| controller | success | collisions | min inter-agent dist [m] | solver failures | "
+             "completion times [s] |", "|---|---|---|---|---|---|"]
+    for r in results:
+        if r["status"] != "ok":
+            lines.append(f"| {r['job']['controller']} | crash: {r['error']} | | | | |")
+            continue
+        m = r["metrics"]
+        times = ", ".join(f"{a['name']} {a['completion_time']:.1f}" if a["reached"] else f"{a['name']} -"
+                          for a in m["agents"] if not a["scripted"])
+        lines.append(f"| {m['controller']} | {m['success']} | {m['collisions']} | "
+                     f"{m['min_inter_agent_distance']:.2f} | {m['solver_failures']} | {times} |")
+    md = "\n".join(lines) + "\n"
+    (out / "irrational.md").write_text(md)
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from types import SimpleNamespace
+
+    from .plotting import draw_trajectories
+
+    ok = [r for r in results if r["status"] == "ok"]
+    if ok:
+        fig, axes = plt.subplots(1, len(ok), figsize=(6 * len(ok), 6), squeeze=False)
+        for ax, r in zip(axes.flat, ok):
+            fake = SimpleNamespace(scenario=_scenario_for(r["job"]), controller=r["job"]["controller"],
+                                   times=np.array(r["trajectory"]["times"]),
+                                   states=np.array(r["trajectory"]["states"]))
+            draw_trajectories(ax, fake, title=f"{fake.controller}: irrational R3")
+        fig.tight_layout()
+        fig.savefig(out / "irrational.png", dpi=100)
+        plt.close(fig)
+    return {"markdown": md, "results": results}
+
+
+def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
+               resume=False, time_limit=None, progress=True) -> dict:
+    """The homotopy controller on many seeded scenarios: crashes (must be 0), collisions,
+    timeouts and solver fallbacks, with every failing seed listed."""
+    out = Path(out)
+    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit}
+            for n in agent_counts for t in range(trials)]
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "stress")
+    report = {}
+    for n in agent_counts:
+        rs = [r for r in results if r["job"]["agents"] == n]
+        ok = [r for r in rs if r["status"] == "ok"]
+        report[n] = {
+            "runs": len(rs),
+            "crashes": [{"seed": r["job"]["seed"], "error": r["error"], "traceback": r["traceback"]}
+                        for r in rs if r["status"] != "ok"],
+            "collision_seeds": [r["job"]["seed"] for r in ok if r["metrics"]["collisions"] > 0],
+            "timeout_seeds": [r["job"]["seed"] for r in ok
+                              if not all(a["reached"] for a in r["metrics"]["agents"])],
+            "fallback_seeds": [r["job"]["seed"] for r in ok if r["metrics"]["solver_failures"] > 0],
+            "fallbacks": sum(r["metrics"]["solver_failures"] for r in ok),
+        }
+    lines = ["| N | runs | crashes | collisions | timeouts | runs with fallbacks (ticks) |", "|---|---|---|---|---|---|"]
+    for n, s in report.items():
+        lines.append(f"| {n} | {s['runs']} | {len(s['crashes'])} | {len(s['collision_seeds'])} | "
+                     f"{len(s['timeout_seeds'])} | {len(s['fallback_seeds'])} ({s['fallbacks']}) |")
+    for n, s in report.items():
+        for name in ("collision_seeds", "timeout_seeds"):
+            if s[name]:
+                lines.append(f"\nN={n} {name.replace('_', ' ')}: {s[name]} "
+                             f"(rerun one: homogame run --agents {n} --seed SEED)")
+        for c in s["crashes"]:
+            lines.append(f"\nN={n} crash, seed {c['seed']}: {c['error']}")
+    md = "\n".join(lines) + "\n"
+    (out / "stress.md").write_text(md)
+    (out / "stress.json").write_text(json.dumps(report, indent=2) + "\n")
+    return {"markdown": md, "report": report, "results": results}
+
+
+def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
+               resume=False, time_limit=10.0, progress=True) -> dict:
+    """Table II: per-tick time of planner, prefilter, game (SNOPT) and the whole tick.
+
+    Each trial simulates ``time_limit`` seconds of a seeded scenario; every tick counts. Run
+    with ``workers=1`` for timings free of contention between workers.
+    """
+    out = Path(out)
+    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit,
+             "keep_ticks": True} for n in agent_counts for t in range(trials)]
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "timing")
+    table = {}
+    for n in agent_counts:
+        ticks = [r["ticks"] for r in results if r["job"]["agents"] == n and r["status"] == "ok"]
+        row = {}
+        for stage in ("planner_ms", "prefilter_ms", "game_ms", "total_ms"):
+            v = np.concatenate([np.asarray(t[stage]) for t in ticks]) if ticks else np.zeros(0)
+            row[stage] = ({"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
+                           "ticks": int(v.size)} if v.size else None)
+        table[n] = row
+    lines = ["| stage [ms] | " + " | ".join(f"N={n}" for n in agent_counts) + " |",
+             "|---|" + "---|" * len(agent_counts)]
+    for stage, label in (("planner_ms", "homotopy planner"), ("prefilter_ms", "heuristic prefilter"),
+                         ("game_ms", "game, SNOPT (K candidates)"), ("total_ms", "total per tick")):
+        cells = []
+        for n in agent_counts:
+            s = table[n][stage]
+            cells.append("-" if s is None else f"{s['mean']:.1f} ± {s['std']:.1f} (median {s['median']:.1f})")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    md = "\n".join(lines) + "\n"
+    (out / "timing.md").write_text(md)
+    (out / "timing.json").write_text(json.dumps(table, indent=2) + "\n")
+    return {"markdown": md, "table": table, "results": results}
+
+
+def run_prefilter_rank(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
+                       resume=False, progress=True) -> dict:
+    """Experiment 1: prefilter off, the OCP solved open loop (T steps) for every joint
+    combination; the rank, in the prefilter's order, of the lowest-cost one."""
+    out = Path(out)
+    jobs = [{"kind": "prefilter-rank", "controller": "homotopy", "agents": n, "seed": t}
+            for n in agent_counts for t in range(trials)]
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "prefilter-rank")
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    report = {}
+    fig, axes = plt.subplots(1, len(agent_counts), figsize=(5 * len(agent_counts), 4), squeeze=False)
+    for ax, n in zip(axes.flat, agent_counts):
+        ranks = [r["best_rank"] for r in results if r["job"]["agents"] == n and r["status"] == "ok"
+                 and r.get("best_rank")]
+        valid = [r["num_valid"] for r in results if r["job"]["agents"] == n and r["status"] == "ok"]
+        report[n] = {"trials": len(valid), "max_rank": max(ranks) if ranks else None,
+                     "histogram": {str(k): ranks.count(k) for k in sorted(set(ranks))},
+                     "mean_num_valid": float(np.mean(valid)) if valid else None}
+        if ranks:
+            ax.hist(ranks, bins=np.arange(0.5, max(ranks) + 1.5, 1.0), rwidth=0.8)
+        ax.set_title(f"{n} agents: max rank {report[n]['max_rank']}")
+        ax.set_xlabel("prefilter rank of the lowest-cost combination")
+        ax.set_ylabel("trials")
+    fig.tight_layout()
+    fig.savefig(out / "prefilter_rank.png", dpi=110)
+    plt.close(fig)
+    lines = ["| N | trials | mean abs(Pi_valid) | max rank of the best | histogram rank:count |", "|---|---|---|---|---|"]
+    for n, s in report.items():
+        hist = ", ".join(f"{k}:{v}" for k, v in s["histogram"].items())
+        mv = f"{s['mean_num_valid']:.1f}" if s["mean_num_valid"] is not None else "-"
+        lines.append(f"| {n} | {s['trials']} | {mv} | {s['max_rank']} | {hist} |")
+    md = "\n".join(lines) + "\n"
+    (out / "prefilter_rank.md").write_text(md)
+    (out / "prefilter_rank.json").write_text(json.dumps(report, indent=2) + "\n")
+    return {"markdown": md, "report": report, "results": results}
