@@ -130,8 +130,8 @@ def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | N
     results_path = Path(results_path)
     results_path.parent.mkdir(parents=True, exist_ok=True)
     done = load_results(results_path) if resume else {}
-    if not resume:
-        results_path.write_text("")
+    # Rewrite the file with the complete results only (drops a line torn by an interruption).
+    results_path.write_text("".join(json.dumps(r) + "\n" for r in done.values()))
     todo = [j for j in jobs if job_key(j) not in done]
     bar = None
     if progress and todo:

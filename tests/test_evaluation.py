@@ -1,0 +1,76 @@
+"""The evaluation suite: tables, CSV and plots; resume; worker-count independence; Dask."""
+
+import json
+
+import pytest
+
+from drake_homogame import evaluation
+from drake_homogame.cli import main
+
+FAST = ["baseline", "nh-orca"]
+
+
+def _comparable(result):
+    """A result without its wall-clock timings."""
+    m = dict(result["metrics"])
+    m.pop("wall_time")
+    m.pop("step_time_ms")
+    return result["key"], json.dumps(m, sort_keys=True)
+
+
+def test_table1_with_two_workers_writes_table_csv_and_plots(tmp_path, capsys):
+    assert main(["benchmark", "table1", "--trials", "3", "--workers", "2", "--controllers", *FAST,
+                 "--time-limit", "25", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "table1.md").read_text()
+    assert "| baseline |" in md and "| nh-orca |" in md and "(+0.0%)" in md
+    data = json.loads((tmp_path / "table1.json").read_text())
+    assert data["complete"] and data["summary"]["baseline"]["runs"] == 3
+    wins = sum(data["summary"][c]["wins_fastest_time"] for c in FAST)
+    assert wins == pytest.approx(sum(data["summary"][c]["success"] for c in FAST) / 2 * 3, abs=3)
+    rows = (tmp_path / "runs.csv").read_text().splitlines()
+    assert rows[0].startswith("seed,agents,controller,status,agent")
+    assert len(rows) == 1 + 3 * 2 * 3  # scenarios x controllers x agents
+    for png in ("table1_boxplots.png", "table1_trajectories.png"):
+        assert (tmp_path / png).read_bytes()[:4] == b"\x89PNG"
+    assert "Table I" in capsys.readouterr().out
+
+
+def test_resume_redoes_only_the_missing_runs(tmp_path):
+    jobs = evaluation.table1_jobs(2, 3, ["nh-orca"])
+    path = tmp_path / "results.jsonl"
+    first = evaluation.execute(jobs, path, progress=False)
+    lines = path.read_text().splitlines()
+    # Interrupted after the first result, in the middle of writing the second.
+    path.write_text(lines[0] + "\n" + lines[1][:40])
+    resumed = evaluation.execute(jobs, path, resume=True, progress=False)
+    kept = json.loads(lines[0])
+    assert resumed[0]["metrics"]["wall_time"] == kept["metrics"]["wall_time"]  # not rerun
+    assert [_comparable(r) for r in resumed] == [_comparable(r) for r in first]
+    assert len(evaluation.load_results(path)) == 2
+
+
+def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
+    jobs = evaluation.table1_jobs(2, 3, FAST, time_limit=6.0)
+    one = evaluation.execute(jobs, tmp_path / "one.jsonl", workers=1, progress=False)
+    two = evaluation.execute(jobs, tmp_path / "two.jsonl", workers=2, progress=False)
+    assert [_comparable(r) for r in one] == [_comparable(r) for r in two]
+
+
+def test_runs_on_a_dask_local_cluster(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    jobs = evaluation.table1_jobs(2, 3, ["nh-orca"])
+    local = evaluation.execute(jobs, tmp_path / "local.jsonl", progress=False)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None) as cluster:
+        remote = evaluation.execute(jobs, tmp_path / "dask.jsonl", scheduler=cluster.scheduler_address,
+                                    progress=False)
+    assert [_comparable(r) for r in remote] == [_comparable(r) for r in local]
+
+
+def test_a_crashing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
+    jobs = [{"kind": "run", "controller": "nh-orca", "agents": 1, "seed": 0},   # invalid: 1 agent
+            {"kind": "run", "controller": "nh-orca", "agents": 2, "seed": 0}]
+    results = evaluation.execute(jobs, tmp_path / "r.jsonl", progress=False)
+    assert results[0]["status"] == "crash" and "need at least 2 agents" in results[0]["error"]
+    assert "Traceback" in results[0]["traceback"]
+    assert results[1]["status"] == "ok"
