@@ -16,7 +16,8 @@ For agent i, the other agents are static disks of radius r at their current posi
 * Steps 9-12: bounded enumeration of start -> goal paths, grouped by H-signature, shortest per
   class; a class whose shortest path loops fully around an obstacle (swept angle >= 2 pi) is
   dropped, so per obstacle there are the straight class and the other side; so is a class
-  longer than ``max_length_ratio`` times the shortest one. Done as one shortest-path search
+  whose graph path is longer than ``max_length_ratio`` times the shortest one (before
+  smoothing, which is the costly step). Done as one shortest-path search
   over (node, partial class) states, so every class reachable within ``max_path_edges``
   edges gets its shortest path without listing all paths:
   the class of a partial path start -> ... -> v is its winding relative to the segment
@@ -318,21 +319,25 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
     graph = build_agent_graph(i, positions, goal, params)
     others = tuple(j for j in range(len(positions)) if j != i)
     centers = positions[list(others)]
-    paths = []
-    seen = set()
+    classes = {}
     for _, node_ids in _class_search(graph, centers, params.max_path_edges).items():
         polyline = graph.nodes[node_ids]
         if len(centers) and np.any(np.abs(swept_angles(polyline, centers)) >= 2 * np.pi - 1e-9):
             continue  # a full loop around an obstacle: never a sensible strategy
         codes = winding_codes(polyline, centers) if len(centers) else np.zeros(0, int)
         key = tuple(int(c) for c in codes)
-        if key in seen:  # two search classes can meet under the on-segment rule
-            continue
-        seen.add(key)
-        pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step)
-        seg = np.linalg.norm(np.diff(pts, axis=0), axis=1).sum()
-        paths.append(HomotopyPath(i, others, key, _readonly(pts), _readonly(polyline), float(seg)))
-    if not paths:
+        if key not in classes:  # two search classes can meet under the on-segment rule
+            classes[key] = (polyline, codes, float(arc_lengths(polyline)[-1]))
+    paths = []
+    if classes:
+        limit = params.max_length_ratio * min(length for _, _, length in classes.values())
+        for key, (polyline, codes, length) in classes.items():
+            if length > limit + 1e-9:
+                continue  # a detour: dropped before the (costly) smoothing
+            pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step)
+            seg = float(arc_lengths(pts)[-1])
+            paths.append(HomotopyPath(i, others, key, _readonly(pts), _readonly(polyline), seg))
+    else:
         # Boxed in (composite obstacles all round): the straight line keeps the agent a player;
         # the game's constraints, not this path, decide what it can do.
         polyline = np.array([positions[i], goal])
@@ -342,8 +347,7 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
                                   _readonly(polyline), float(np.linalg.norm(goal - positions[i])),
                                   clear=False))
     paths.sort(key=lambda p: p.length)
-    limit = params.max_length_ratio * paths[0].length
-    return [p for p in paths if p.length <= limit + 1e-9]
+    return paths
 
 
 def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,
