@@ -92,6 +92,31 @@ def _run_prefilter_rank(job: dict) -> dict:
             "best_rank": best + 1 if best >= 0 else None}
 
 
+def _stored_result(record: dict):
+    """A stand-in for a SimulationResult, from a result record that kept its trajectory."""
+    from types import SimpleNamespace
+
+    return SimpleNamespace(scenario=_scenario_for(record["job"]), controller=record["job"]["controller"],
+                           times=np.array(record["trajectory"]["times"]),
+                           states=np.array(record["trajectory"]["states"]))
+
+
+def _plot_stored_trajectories(records: list, path: Path, title) -> None:
+    """Stored trajectories side by side; ``title(record)`` names each panel."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .plotting import draw_trajectories
+
+    fig, axes = plt.subplots(1, len(records), figsize=(6 * len(records), 6), squeeze=False)
+    for ax, r in zip(axes.flat, records):
+        draw_trajectories(ax, _stored_result(r), title=title(r))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
 def run_job(job: dict) -> dict:
     """Run one job; never raises. The result carries the job, its key and a status."""
     out = {"key": job_key(job), "job": job}
@@ -306,8 +331,6 @@ def plot_table1(results: list, controllers, out: Path) -> list:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .plotting import draw_trajectories
-
     ok = [r for r in results if r["status"] == "ok"]
     fig, axes = plt.subplots(1, 3, figsize=(15, 4.5))
     series = {
@@ -328,19 +351,8 @@ def plot_table1(results: list, controllers, out: Path) -> list:
 
     firsts = [r for r in ok if r.get("trajectory")]
     if firsts:
-        from types import SimpleNamespace
-
-        fig, axes = plt.subplots(1, len(firsts), figsize=(6 * len(firsts), 6), squeeze=False)
-        for ax, r in zip(axes.flat, firsts):
-            scenario = _scenario_for(r["job"])
-            fake = SimpleNamespace(scenario=scenario, controller=r["job"]["controller"],
-                                   times=np.array(r["trajectory"]["times"]),
-                                   states=np.array(r["trajectory"]["states"]))
-            draw_trajectories(ax, fake, title=f"{fake.controller} (seed {r['job']['seed']})")
-        fig.tight_layout()
         traj = out / "table1_trajectories.png"
-        fig.savefig(traj, dpi=100)
-        plt.close(fig)
+        _plot_stored_trajectories(firsts, traj, lambda r: f"{r['job']['controller']} (seed {r['job']['seed']})")
         written.append(traj)
     return written
 
@@ -385,24 +397,10 @@ def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline"
                      f"{m['min_inter_agent_distance']:.2f} | {m['solver_failures']} | {times} |")
     md = "\n".join(lines) + "\n"
     (out / "irrational.md").write_text(md)
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from types import SimpleNamespace
-
-    from .plotting import draw_trajectories
-
     ok = [r for r in results if r["status"] == "ok"]
     if ok:
-        fig, axes = plt.subplots(1, len(ok), figsize=(6 * len(ok), 6), squeeze=False)
-        for ax, r in zip(axes.flat, ok):
-            fake = SimpleNamespace(scenario=_scenario_for(r["job"]), controller=r["job"]["controller"],
-                                   times=np.array(r["trajectory"]["times"]),
-                                   states=np.array(r["trajectory"]["states"]))
-            draw_trajectories(ax, fake, title=f"{fake.controller}: irrational R3")
-        fig.tight_layout()
-        fig.savefig(out / "irrational.png", dpi=100)
-        plt.close(fig)
+        _plot_stored_trajectories(ok, out / "irrational.png",
+                                  lambda r: f"{r['job']['controller']}: irrational R3")
     return {"markdown": md, "results": results}
 
 

@@ -74,3 +74,11 @@ def test_a_crashing_run_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert results[0]["status"] == "crash" and "need at least 2 agents" in results[0]["error"]
     assert "Traceback" in results[0]["traceback"]
     assert results[1]["status"] == "ok"
+
+
+def test_irrational_benchmark_writes_figure_and_table(tmp_path):
+    assert main(["benchmark", "irrational", "--controllers", "nh-orca", "--workers", "1",
+                 "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "irrational.md").read_text()
+    assert "| nh-orca |" in md
+    assert (tmp_path / "irrational.png").read_bytes()[:4] == b"\x89PNG"
