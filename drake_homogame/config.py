@@ -19,7 +19,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 
 CONTROLLERS = ("homotopy", "baseline", "nh-orca")
-SOLVERS = ("snopt", "ipopt")
+SOLVERS = ("snopt", "ipopt", "sqp-rti")
 
 
 class ScenarioError(ValueError):
@@ -89,6 +89,10 @@ class GameConfig:
     SNOPT's tolerances are loosened from its defaults (DESIGN.md section 7: 5x faster).
     Optimality 1e-2 would halve the homotopy game's time again, but makes the baseline game
     fail most ticks on the default crossing, so both games keep 1e-3.
+
+    ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
+    QP iterations per tick, the L1 slack penalty, OSQP's tolerance and iteration cap, and the
+    largest nonlinear constraint violation a step may leave.
     """
 
     solver: str = "snopt"
@@ -99,6 +103,11 @@ class GameConfig:
     major_feasibility_tolerance: float = 1e-3
     ipopt_max_iter: int = 500
     ipopt_tol: float = 1e-4
+    rti_iterations: int = 1
+    rti_slack_penalty: float = 1e4
+    rti_qp_tolerance: float = 1e-4
+    rti_qp_max_iter: int = 4000
+    rti_violation_tolerance: float = 0.05
 
 
 @dc.dataclass
@@ -329,7 +338,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"game.solver: unknown solver {game.solver!r} (choose from {', '.join(SOLVERS)})")
     for field in ("min_distance", "major_iterations_limit", "iterations_limit",
                   "major_optimality_tolerance", "major_feasibility_tolerance",
-                  "ipopt_max_iter", "ipopt_tol"):
+                  "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",
+                  "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance"):
         _require_positive(getattr(game, field), f"game.{field}")
     orca = scenario.orca
     for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",

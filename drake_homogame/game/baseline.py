@@ -10,7 +10,8 @@ import numpy as np
 from ..config import Scenario
 from ..references import time_indexed_reference
 from .mpc import Packer, PlanMemory, receding_horizon_tick
-from .ocp import OcpSolution, PotentialGameOcp
+from . import make_ocp
+from .ocp import OcpSolution
 
 
 class BaselineGame:
@@ -29,8 +30,8 @@ class BaselineGame:
         self.num_agents = scenario.num_agents
         self.horizon = scenario.control.horizon
         self.paths = [np.array([a.start[:2], a.goal], dtype=float) for a in scenario.agents]
-        self.ocp = PotentialGameOcp(scenario.num_agents, scenario.control, scenario.limits,
-                                    scenario.weights, scenario.game, coupling="distance")
+        self.ocp = make_ocp(scenario.num_agents, scenario.control, scenario.limits,
+                            scenario.weights, scenario.game, coupling="distance")
         self._packer = Packer(PlanMemory.shapes(self.num_agents, self.horizon))
         self.memory_size = self._packer.size
 

@@ -20,7 +20,7 @@ import numpy as np
 from ..config import Scenario
 from ..references import time_indexed_reference
 from .mpc import Packer, PlanMemory, fallback_tick, shifted_guess, success_tick
-from .ocp import PotentialGameOcp
+from . import make_ocp
 
 
 def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | None,
@@ -47,9 +47,9 @@ class HomotopyGame:
         T = self.horizon = scenario.control.horizon
         self.K = K = scenario.prefilter.top_k
         h = scenario.homotopy
-        self.ocp = PotentialGameOcp(N, scenario.control, scenario.limits, scenario.weights,
-                                    scenario.game, coupling="homotopy",
-                                    beta_r=h.beta_o * h.r_o, epsilon=h.epsilon)
+        self.ocp = make_ocp(N, scenario.control, scenario.limits, scenario.weights,
+                            scenario.game, coupling="homotopy",
+                            beta_r=h.beta_o * h.r_o, epsilon=h.epsilon)
         C = max(N - 1, 1)
         self._packer = Packer({
             **PlanMemory.shapes(N, T),

@@ -1,0 +1,261 @@
+"""SQP-RTI solver mode (``game: {solver: sqp-rti}``): one QP per tick and candidate.
+
+Around a linearization point (the shifted previous solution, or the references for a new
+class) the potential-game OCP becomes a QP: the quadratic cost as is, the unicycle dynamics
+(``dynamics.unicycle_step_with_jacobians``) and the coupling constraints (``ocp``'s distance or
+homotopy constraint, same functions) linearized, each coupling row with an L1-penalized slack
+so that no linearization is ever infeasible. The QP's sparsity never changes, so it is set up
+once with the ``osqp`` package and only its values are updated each solve, warm-started in the
+primal (the linearization point) and the dual (the previous solve). After the step the
+nonlinear coupling violation is checked: a step that leaves the true constraints violated by
+more than ``game.rti_violation_tolerance`` counts as a failed solve.
+
+Why osqp directly: DESIGN.md section 7 measured 2.1 / 5.5 ms per QP at N = 3 / 6 with its
+warm starts, against 5.5 / 22.5 ms for pydrake's Clarabel; pydrake's OSQP ignores warm starts.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import osqp
+from scipy import sparse
+
+from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
+from ..dynamics import unicycle_step_with_jacobians
+from .ocp import (COUPLINGS, OcpSolution, guess_from_references, homotopy_constraint_values,
+                  potential)
+
+STATUS_SOLVED = ("solved", "solved inaccurate")
+
+
+class SqpRtiOcp:
+    """Same interface as ``PotentialGameOcp``: ``solve(x_init, references, X0, U0)``."""
+
+    def __init__(self, num_agents: int, control: ControlConfig, limits: LimitsConfig,
+                 weights: WeightsConfig, game: GameConfig, coupling: str = "distance",
+                 beta_r: float = 1.0, epsilon: float = 1e-6):
+        if coupling not in COUPLINGS:
+            raise ValueError(f"coupling: unknown {coupling!r} (choose from {COUPLINGS})")
+        N = self.num_agents = num_agents
+        T = self.horizon = control.horizon
+        self.dt = control.dt
+        self.weights, self.limits, self.coupling = weights, limits, coupling
+        self.game = game
+        self.beta_r, self.epsilon = beta_r, epsilon
+        self.solver_name = "sqp-rti"
+        self.pairs = [(i, j) for i in range(N) for j in range(N)
+                      if i != j and (coupling == "homotopy" or i < j)]
+        P_ = len(self.pairs)
+        nxu = 3 * (T + 1) + 2 * T
+        self.nx = N * nxu
+        self.nz = self.nx + P_ * T
+        self._x_base = [i * nxu for i in range(N)]
+        self._u_base = [i * nxu + 3 * (T + 1) for i in range(N)]
+
+        # Cost: 0.5 z'Pz + q'z. Positions tracked (terminal weight at k = T), effort on u,
+        # an L1 penalty on the slacks; a tiny diagonal keeps P positive definite.
+        diag = np.full(self.nz, 1e-8)
+        wk = np.tile([weights.w_x, weights.w_y], (T + 1, 1))
+        wk[-1] = weights.w_terminal
+        self._wk = wk
+        for i in range(N):
+            X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
+            diag[X[:, :2].reshape(-1)] += 2.0 * wk.reshape(-1)
+            U = self._u_base[i] + np.arange(2 * T).reshape(T, 2)
+            diag[U[:, 0]] += 2.0 * weights.w_v
+            diag[U[:, 1]] += 2.0 * weights.w_omega
+        self._P = sparse.diags(diag).tocsc()
+        self._q = np.zeros(self.nz)
+        self._q[self.nx:] = game.rti_slack_penalty
+
+        rows, cols = [], []
+        r = 0
+        self._rows = {}
+        # x_i0 = x_init
+        self._rows["init"] = r
+        for i in range(N):
+            for c in range(3):
+                rows.append(r); cols.append(self._x_base[i] + c); r += 1
+        # dynamics: x_{k+1} - A x_k - B u_k = f(xb, ub) - A xb - B ub
+        self._rows["dyn"] = r
+        self._dyn_entries = len(rows)
+        for i in range(N):
+            for k in range(T):
+                for a in range(3):
+                    rows.append(r); cols.append(self._x_base[i] + 3 * (k + 1) + a)
+                    for b in range(3):
+                        rows.append(r); cols.append(self._x_base[i] + 3 * k + b)
+                    for b in range(2):
+                        rows.append(r); cols.append(self._u_base[i] + 2 * k + b)
+                    r += 1
+        self._dyn_end = len(rows)
+        # control bounds
+        self._rows["u"] = r
+        for i in range(N):
+            for k in range(2 * T):
+                rows.append(r); cols.append(self._u_base[i] + k); r += 1
+        # coupling, k = 1..T, with slack
+        self._rows["pair"] = r
+        self._pair_start = len(rows)
+        for n, (i, j) in enumerate(self.pairs):
+            for k in range(1, T + 1):
+                for who in (i, j):
+                    for c in range(2):
+                        rows.append(r); cols.append(self._x_base[who] + 3 * k + c)
+                rows.append(r); cols.append(self.nx + n * T + (k - 1))
+                r += 1
+        self._pair_end = len(rows)
+        # slack >= 0
+        self._rows["slack"] = r
+        for s in range(P_ * T):
+            rows.append(r); cols.append(self.nx + s); r += 1
+        self.m = r
+        self._coo_rows, self._coo_cols = np.array(rows), np.array(cols)
+        self._vals = np.ones(len(rows))
+        # CSC data order <- COO entry order (entries are unique).
+        order = sparse.csc_matrix((np.arange(1, len(rows) + 1, dtype=float), (rows, cols)),
+                                  shape=(self.m, self.nz))
+        self._csc_from_coo = (order.data - 1).astype(int)
+        self._A = sparse.csc_matrix((self._vals, (rows, cols)), shape=(self.m, self.nz))
+        self._l = np.zeros(self.m)
+        self._u = np.zeros(self.m)
+        ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
+        self._l[ru:rp] = np.tile([limits.v_min, limits.omega_min], N * T)
+        self._u[ru:rp] = np.tile([limits.v_max, limits.omega_max], N * T)
+        self._l[rs:] = 0.0
+        self._u[rs:] = np.inf
+        # Coupling signs: distance rows are "J p + s >= rhs", homotopy rows "J p - s <= rhs".
+        self._slack_sign = 1.0 if coupling == "distance" else -1.0
+        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
+        self._full_margin = game.min_distance if coupling == "distance" else beta_r
+        self._solver = osqp.OSQP()
+        self._solver.setup(self._P, self._q, self._A, self._l, self._u, verbose=False,
+                           eps_abs=game.rti_qp_tolerance, eps_rel=game.rti_qp_tolerance,
+                           max_iter=game.rti_qp_max_iter, polishing=False, warm_starting=True)
+        self._y = None
+        self.last_slack = np.zeros(self.nz - self.nx)
+
+    # --- layout helpers ---------------------------------------------------------------
+    def _pack(self, X: np.ndarray, U: np.ndarray, slack=None) -> np.ndarray:
+        z = np.zeros(self.nz)
+        for i in range(self.num_agents):
+            z[self._x_base[i]:self._u_base[i]] = X[i].reshape(-1)
+            z[self._u_base[i]:self._u_base[i] + 2 * self.horizon] = U[i].reshape(-1)
+        if slack is not None:
+            z[self.nx:] = slack
+        return z
+
+    def _unpack(self, z: np.ndarray):
+        T = self.horizon
+        X = np.stack([z[self._x_base[i]:self._u_base[i]].reshape(T + 1, 3) for i in range(self.num_agents)])
+        U = np.stack([z[self._u_base[i]:self._u_base[i] + 2 * T].reshape(T, 2) for i in range(self.num_agents)])
+        return X, U
+
+    def _margins(self, x_init: np.ndarray) -> list:
+        out = []
+        for i, j in self.pairs:
+            d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
+            out.append(np.minimum(self._full_margin, max(d0 - 0.02, 0.0) + self._ramp))
+        return out
+
+    def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: list):
+        """Per pair: constraint values c (T,), Jacobians wrt p_i, p_j (T, 2), and the bound:
+        distance c = |p_i - p_j|^2 >= margin^2, homotopy c = g_h <= 0 (margin inside g_h)."""
+        out = []
+        for (i, j), margin in zip(self.pairs, margins):
+            pi, pj = X[i, 1:, :2], X[j, 1:, :2]
+            if self.coupling == "distance":
+                e = pi - pj
+                out.append((np.einsum("ij,ij->i", e, e), 2 * e, -2 * e, margin ** 2))
+            else:
+                g, dgi, dgj = homotopy_constraint_values(pi, pj, references[i, 1:], margin, self.epsilon)
+                out.append((g, dgi, dgj, np.zeros_like(g)))
+        return out
+
+    def violation(self, X: np.ndarray, references: np.ndarray, margins: list) -> float:
+        """Largest violation of the nonlinear coupling constraints."""
+        worst = 0.0
+        for c, _, _, bound in self.coupling_values(X, references, margins):
+            v = (bound - c) if self.coupling == "distance" else (c - bound)
+            worst = max(worst, float(np.max(v, initial=0.0)))
+        return worst
+
+    # --- one RTI step -------------------------------------------------------------------
+    def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
+              initial_commands: np.ndarray) -> OcpSolution:
+        start = time.perf_counter()
+        x_init = np.asarray(x_init, float)
+        references = np.asarray(references, float)
+        Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
+        Xb[:, 0] = x_init
+        N, T = self.num_agents, self.horizon
+        margins = self._margins(x_init)
+        for _ in range(max(1, self.game.rti_iterations)):
+            status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins)
+            if status not in STATUS_SOLVED:
+                break
+            self.last_slack = slack  # the L1 slacks of the last QP (for diagnostics and tests)
+        elapsed = time.perf_counter() - start
+        ok = status in STATUS_SOLVED and bool(np.all(np.isfinite(Xb)))
+        if ok:
+            ok = self.violation(Xb, references, margins) <= self.game.rti_violation_tolerance
+        cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
+        return OcpSolution(ok, 0 if ok else -2, float(cost), Xb, Ub, elapsed, self.solver_name)
+
+    def _step(self, x_init, references, Xb, Ub, margins):
+        N, T = self.num_agents, self.horizon
+        vals = self._vals
+        l, u = self._l, self._u
+        # initial state
+        r0 = self._rows["init"]
+        l[r0:r0 + 3 * N] = u[r0:r0 + 3 * N] = x_init.reshape(-1)
+        # dynamics
+        nxt, jx, ju = unicycle_step_with_jacobians(Xb[:, :-1], Ub, self.dt)   # (N, T, 3, ...)
+        ent = np.empty((N, T, 3, 6))
+        ent[..., 0] = 1.0
+        ent[..., 1:4] = -jx
+        ent[..., 4:6] = -ju
+        vals[self._dyn_entries:self._dyn_end] = ent.reshape(-1)
+        rhs = nxt - np.einsum("ntab,ntb->nta", jx, Xb[:, :-1]) - np.einsum("ntab,ntb->nta", ju, Ub)
+        rd = self._rows["dyn"]
+        l[rd:rd + 3 * N * T] = u[rd:rd + 3 * N * T] = rhs.reshape(-1)
+        # coupling
+        rp = self._rows["pair"]
+        pair_vals = []
+        for n, (c, ji, jj, bound) in enumerate(self.coupling_values(Xb, references, margins)):
+            i, j = self.pairs[n]
+            e = np.concatenate([ji, jj, np.full((T, 1), self._slack_sign)], axis=1)   # (T, 5)
+            pair_vals.append(e.reshape(-1))
+            lin = c - np.einsum("kc,kc->k", ji, Xb[i, 1:, :2]) - np.einsum("kc,kc->k", jj, Xb[j, 1:, :2])
+            rows = slice(rp + n * T, rp + (n + 1) * T)
+            if self.coupling == "distance":
+                l[rows], u[rows] = bound - lin, np.inf
+            else:
+                l[rows], u[rows] = -np.inf, bound - lin
+        vals[self._pair_start:self._pair_end] = np.concatenate(pair_vals)
+        # references in the cost
+        q = self._q.copy()
+        for i in range(N):
+            X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
+            q[X[:, :2].reshape(-1)] = (-2.0 * self._wk * references[i]).reshape(-1)
+        self._solver.update(q=q, l=l, u=u, Ax=vals[self._csc_from_coo])
+        z0 = self._pack(Xb, Ub)
+        if self._y is not None:
+            self._solver.warm_start(x=z0, y=self._y)
+        else:
+            self._solver.warm_start(x=z0)
+        res = self._solver.solve(raise_error=False)
+        status = res.info.status
+        if status not in STATUS_SOLVED:
+            return status, Xb, Ub, None
+        self._y = res.y
+        X, U = self._unpack(res.x)
+        U = np.clip(U, [self.limits.v_min, self.limits.omega_min], [self.limits.v_max, self.limits.omega_max])
+        return status, X, U, res.x[self.nx:]
+
+    def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
+        pairs = [guess_from_references(x_init[i], references[i], self.dt, self.limits)
+                 for i in range(self.num_agents)]
+        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])

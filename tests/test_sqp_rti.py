@@ -1,0 +1,64 @@
+"""SQP-RTI mode: iterated it converges to the SNOPT solution; slack only when infeasible."""
+
+import numpy as np
+import pytest
+
+from drake_homogame.diagram import simulate
+from drake_homogame.game.baseline import BaselineGame
+from drake_homogame.game.sqp_rti import SqpRtiOcp
+from drake_homogame.metrics import compute_metrics
+
+
+def _iterate(rti, x0, refs, guess, n):
+    X, U = guess
+    for _ in range(n):
+        sol = rti.solve(x0, refs, X, U)   # an early step may still violate the constraints
+        X, U = sol.states, sol.commands
+    assert sol.success
+    return sol
+
+
+def test_iterated_rti_converges_to_the_snopt_solution(crossing):
+    game = BaselineGame(crossing)           # SNOPT
+    x0 = np.array([a.start for a in crossing.agents])
+    goals = np.array([a.goal for a in crossing.agents])
+    x0[:, :2] += 0.3 * (goals - x0[:, :2])  # the robots about to meet: separation is active
+    refs = game.references(x0)
+    guess = game.ocp.guess_from_references(x0, refs)
+    crossing.game.major_feasibility_tolerance = 1e-6
+    crossing.game.major_optimality_tolerance = 1e-6
+    snopt = BaselineGame(crossing).ocp.solve(x0, refs, *guess)
+    assert snopt.success
+    rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+    sol = _iterate(rti, x0, refs, guess, 25)
+    assert sol.cost == pytest.approx(snopt.cost, rel=1e-3)
+    np.testing.assert_allclose(sol.states[..., :2], snopt.states[..., :2], atol=0.01)
+    # The separation is active (the constraint matters) and respected without slack.
+    d = np.linalg.norm(sol.states[0, 1:, :2] - sol.states[1, 1:, :2], axis=1)
+    assert d.min() == pytest.approx(1.0, abs=5e-3)
+    assert np.max(rti.last_slack) <= crossing.game.rti_qp_tolerance  # zero, to QP accuracy
+
+
+def test_slack_is_used_only_when_the_problem_is_infeasible(crossing):
+    rti = SqpRtiOcp(2, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+    T = crossing.control.horizon
+    # Feasible: two robots side by side, both going the same way.
+    x0 = np.array([[0.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
+    refs = np.stack([np.column_stack([np.linspace(0, 2, T + 1), np.full(T + 1, y)]) for y in (0.0, 1.5)])
+    _iterate(rti, x0, refs, rti.guess_from_references(x0, refs), 3)
+    assert np.max(rti.last_slack) <= crossing.game.rti_qp_tolerance
+    # Infeasible as linearized: references that run the robots into each other at full speed
+    # while the margin (d0 = 0.5 m, ramping at v_max dt per step) cannot be met.
+    x0 = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, np.pi]])
+    refs = np.stack([np.column_stack([np.linspace(0, 2, T + 1), np.zeros(T + 1)]),
+                     np.column_stack([np.linspace(0.5, -1.5, T + 1), np.zeros(T + 1)])])
+    X, U = rti.guess_from_references(x0, refs)
+    rti.solve(x0, refs, X, U)
+    assert np.max(rti.last_slack) > 1e-3
+
+
+def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
+    crossing.game.solver = "sqp-rti"
+    m = compute_metrics(simulate(crossing))
+    assert m["success"] and m["collisions"] == 0
+    assert m["min_inter_agent_distance"] >= 0.95
