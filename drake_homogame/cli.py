@@ -198,7 +198,8 @@ def cmd_benchmark(args) -> int:
     elif args.which == "stress":
         r = evaluation.run_stress(args.trials, args.agents, out, time_limit=args.time_limit, **common)
     elif args.which == "timing":
-        r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0, **common)
+        r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0,
+                                  solvers=args.solvers, **common)
     else:
         r = evaluation.run_prefilter_rank(args.trials, args.agents, out, **common)
     print(r["markdown"])
@@ -255,6 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--scheduler", help="run on a Dask cluster instead, e.g. tcp://HOST:8786")
     bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
     bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
+    bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
+                    help="timing: the game solver modes to compare (default snopt sqp-rti)")
     bm.set_defaults(func=cmd_benchmark)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")
@@ -269,7 +272,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "command", None) == "benchmark" and args.agents is None:
-        args.agents = {"timing": [3, 4, 5, 6], "prefilter-rank": [3, 4, 5], "stress": [3, 4, 5]}.get(args.which, [3])
+        args.agents = {"timing": [3, 4, 5, 6, 8], "prefilter-rank": [3, 4, 5], "stress": [3, 4, 5]}.get(args.which, [3])
     try:
         return args.func(args)
     except ScenarioError as exc:

@@ -45,6 +45,8 @@ def _scenario_for(job: dict):
     else:
         scenario = random_scenario(int(job["agents"]), int(job["seed"]))
     scenario.controller = job["controller"]
+    if job.get("solver"):
+        scenario.game.solver = job["solver"]
     if job.get("time_limit"):
         scenario.simulation.time_limit = float(job["time_limit"])
     return scenario
@@ -444,34 +446,42 @@ def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
 
 
 def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-               resume=False, time_limit=10.0, progress=True) -> dict:
-    """Table II: per-tick time of planner, prefilter, game (SNOPT) and the whole tick.
+               resume=False, time_limit=10.0, progress=True, solvers=("snopt", "sqp-rti")) -> dict:
+    """Table II: per-tick time of planner, prefilter, game and the whole tick, per solver mode.
 
-    Each trial simulates ``time_limit`` seconds of a seeded scenario; every tick counts. Run
-    with ``workers=1`` for timings free of contention between workers.
+    Each trial simulates ``time_limit`` seconds of a seeded scenario with the homotopy game;
+    every tick counts. Run with ``workers=1`` for timings free of contention between workers.
     """
     out = Path(out)
-    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit,
-             "keep_ticks": True} for n in agent_counts for t in range(trials)]
+    jobs = [{"kind": "run", "controller": "homotopy", "solver": solver, "agents": n, "seed": t,
+             "time_limit": time_limit, "keep_ticks": True}
+            for solver in solvers for n in agent_counts for t in range(trials)]
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "timing")
     table = {}
-    for n in agent_counts:
-        ticks = [r["ticks"] for r in results if r["job"]["agents"] == n and r["status"] == "ok"]
-        row = {}
-        for stage in ("planner_ms", "prefilter_ms", "game_ms", "total_ms"):
-            v = np.concatenate([np.asarray(t[stage]) for t in ticks]) if ticks else np.zeros(0)
-            row[stage] = ({"mean": float(v.mean()), "std": float(v.std()), "median": float(np.median(v)),
-                           "ticks": int(v.size)} if v.size else None)
-        table[n] = row
-    lines = ["| stage [ms] | " + " | ".join(f"N={n}" for n in agent_counts) + " |",
-             "|---|" + "---|" * len(agent_counts)]
-    for stage, label in (("planner_ms", "homotopy planner"), ("prefilter_ms", "heuristic prefilter"),
-                         ("game_ms", "game, SNOPT (K candidates)"), ("total_ms", "total per tick")):
-        cells = []
+    for solver in solvers:
         for n in agent_counts:
-            s = table[n][stage]
-            cells.append("-" if s is None else f"{s['mean']:.1f} ± {s['std']:.1f} (median {s['median']:.1f})")
-        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+            ticks = [r["ticks"] for r in results if r["job"]["agents"] == n
+                     and r["job"]["solver"] == solver and r["status"] == "ok"]
+            row = {}
+            for stage in ("planner_ms", "prefilter_ms", "game_ms", "total_ms"):
+                v = np.concatenate([np.asarray(t[stage]) for t in ticks]) if ticks else np.zeros(0)
+                row[stage] = ({"mean": float(v.mean()), "std": float(v.std()),
+                               "median": float(np.median(v)), "ticks": int(v.size)} if v.size else None)
+            table[f"{solver}/{n}"] = row
+    lines = ["| stage [ms], mean ± std (median) | " + " | ".join(f"N={n}" for n in agent_counts) + " |",
+             "|---|" + "---|" * len(agent_counts)]
+    labels = (("planner_ms", "homotopy planner"), ("prefilter_ms", "heuristic prefilter"),
+              ("game_ms", "game, K candidates"), ("total_ms", "total per tick"))
+    for solver in solvers:
+        for stage, label in labels:
+            if stage in ("planner_ms", "prefilter_ms") and solver != solvers[0]:
+                continue  # the same planner in every mode
+            cells = []
+            for n in agent_counts:
+                st = table[f"{solver}/{n}"][stage]
+                cells.append("-" if st is None else f"{st['mean']:.1f} ± {st['std']:.1f} ({st['median']:.1f})")
+            name = label if stage in ("planner_ms", "prefilter_ms") else f"{label} [{solver}]"
+            lines.append(f"| {name} | " + " | ".join(cells) + " |")
     md = "\n".join(lines) + "\n"
     (out / "timing.md").write_text(md)
     (out / "timing.json").write_text(json.dumps(table, indent=2) + "\n")

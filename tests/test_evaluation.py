@@ -82,3 +82,12 @@ def test_irrational_benchmark_writes_figure_and_table(tmp_path):
     md = (tmp_path / "irrational.md").read_text()
     assert "| nh-orca |" in md
     assert (tmp_path / "irrational.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_timing_reports_both_solver_modes(tmp_path):
+    assert main(["benchmark", "timing", "--trials", "1", "--agents", "3", "--workers", "1",
+                 "--time-limit", "0.5", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "timing.md").read_text()
+    assert "game, K candidates [snopt]" in md and "game, K candidates [sqp-rti]" in md
+    table = json.loads((tmp_path / "timing.json").read_text())
+    assert table["snopt/3"]["game_ms"]["ticks"] == table["sqp-rti/3"]["game_ms"]["ticks"] == 5
