@@ -83,11 +83,13 @@ def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: f
 
 
 def rollout(state0: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
-    """States x_0..x_T of one unicycle under commands u_0..u_{T-1} (shape (T, 2))."""
-    states = np.empty((len(commands) + 1, STATE_SIZE))
-    states[0] = state0
-    for k, u in enumerate(commands):
-        states[k + 1] = unicycle_step(states[k], u, dt)
+    """States x_0..x_T under commands u_0..u_{T-1}: (..., 3), (..., T, 2) -> (..., T+1, 3)."""
+    commands = np.asarray(commands, dtype=float)
+    T = commands.shape[-2]
+    states = np.empty(commands.shape[:-2] + (T + 1, STATE_SIZE))
+    states[..., 0, :] = state0
+    for k in range(T):
+        states[..., k + 1, :] = unicycle_step(states[..., k, :], commands[..., k, :], dt)
     return states
 
 

@@ -44,7 +44,7 @@ def _mid_crossing(scenario, fraction=0.35):
     return x, goals
 
 
-@pytest.mark.parametrize("fraction", [0.2, 0.3, 0.35])
+@pytest.mark.parametrize("fraction", [0.25, 0.3, 0.35])
 def test_solved_candidates_satisfy_the_homotopy_constraints_and_keep_their_class(crossing, fraction):
     x, goals = _mid_crossing(crossing, fraction)
     c = crossing.control

@@ -79,8 +79,7 @@ def shifted_guess(states: np.ndarray, commands: np.ndarray, x_init: np.ndarray, 
     T = commands.shape[1]
     steps = min(steps, T)
     Us = np.concatenate([commands[:, steps:], np.repeat(commands[:, -1:], steps, axis=1)], axis=1)
-    Xs = np.stack([rollout(x_init[i], Us[i], dt) for i in range(len(x_init))])
-    return Xs, Us
+    return rollout(x_init, Us, dt), Us
 
 
 def brake_command(num_agents: int, limits: LimitsConfig) -> np.ndarray:

@@ -36,7 +36,7 @@ from pydrake.solvers import (
 )
 
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
-from ..dynamics import INPUT_SIZE, STATE_SIZE, unicycle_step, unicycle_step_with_jacobians
+from ..dynamics import INPUT_SIZE, STATE_SIZE, unicycle_step, unicycle_step_with_jacobians, wrap_angle
 
 COUPLINGS = ("distance", "homotopy")
 
@@ -187,20 +187,26 @@ def potential(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
 
 def guess_from_references(x_init: np.ndarray, references: np.ndarray, dt: float,
                           limits: LimitsConfig) -> tuple[np.ndarray, np.ndarray]:
-    """Initial guess (X, U) for one agent that drives along its references (no cold zeros)."""
-    T = len(references) - 1
-    X = np.empty((T + 1, 3))
-    U = np.zeros((T, 2))
-    X[0] = x_init
+    """Initial guess (X, U) that drives along the references (no cold zeros): at each step,
+    turn toward the next reference point and move as far as the bounds allow.
+
+    Shapes (..., 3) and (..., T+1, 2) -> (..., T+1, 3), (..., T, 2): all agents at once.
+    """
+    references = np.asarray(references, dtype=float)
+    T = references.shape[-2] - 1
+    lead = references.shape[:-2]
+    X = np.empty(lead + (T + 1, 3))
+    U = np.zeros(lead + (T, 2))
+    X[..., 0, :] = x_init
     for k in range(T):
-        delta = references[k + 1] - X[k, :2]
-        dist = float(np.hypot(*delta))
-        if dist > 1e-6:
-            heading_err = np.arctan2(np.sin(np.arctan2(delta[1], delta[0]) - X[k, 2]),
-                                     np.cos(np.arctan2(delta[1], delta[0]) - X[k, 2]))
-            U[k, 1] = np.clip(heading_err / dt, limits.omega_min, limits.omega_max)
-            U[k, 0] = np.clip(dist / dt * max(np.cos(heading_err), 0.0), limits.v_min, limits.v_max)
-        X[k + 1] = unicycle_step(X[k], U[k], dt)
+        delta = references[..., k + 1, :] - X[..., k, :2]
+        dist = np.hypot(delta[..., 0], delta[..., 1])
+        err = wrap_angle(np.arctan2(delta[..., 1], delta[..., 0]) - X[..., k, 2])
+        moving = dist > 1e-6
+        U[..., k, 1] = np.where(moving, np.clip(err / dt, limits.omega_min, limits.omega_max), 0.0)
+        U[..., k, 0] = np.where(moving, np.clip(dist / dt * np.maximum(np.cos(err), 0.0),
+                                                limits.v_min, limits.v_max), 0.0)
+        X[..., k + 1, :] = unicycle_step(X[..., k, :], U[..., k, :], dt)
     return X, U
 
 
@@ -339,6 +345,4 @@ class PotentialGameOcp:
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
         """Joint initial guess from the references (see :func:`guess_from_references`)."""
-        pairs = [guess_from_references(x_init[i], references[i], self.dt, self.limits)
-                 for i in range(self.num_agents)]
-        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+        return guess_from_references(x_init, references, self.dt, self.limits)

@@ -256,6 +256,4 @@ class SqpRtiOcp:
         return status, X, U, res.x[self.nx:]
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
-        pairs = [guess_from_references(x_init[i], references[i], self.dt, self.limits)
-                 for i in range(self.num_agents)]
-        return np.stack([p[0] for p in pairs]), np.stack([p[1] for p in pairs])
+        return guess_from_references(x_init, references, self.dt, self.limits)
