@@ -163,7 +163,12 @@ class PlannerConfig:
 
 @dc.dataclass
 class PrefilterConfig:
-    """Heuristic prefilter (Algorithm 2): P, lambda_L, lambda_P, lambda_S, d_th, and K."""
+    """Heuristic prefilter (Algorithm 2): P, lambda_L, lambda_P, lambda_S, d_th, and K.
+
+    ``search``: ``exhaustive`` scores every combination (vectorized); ``branch-and-bound``
+    finds the same top-K without enumerating them; ``auto`` switches to branch and bound when
+    there are more than ``exhaustive_limit`` combinations.
+    """
 
     resample_points: int = 40
     lambda_length: float = 1.0
@@ -171,6 +176,8 @@ class PrefilterConfig:
     lambda_smooth: float = 1.0
     proximity_threshold: float = 1.5
     top_k: int = 4
+    search: str = "auto"
+    exhaustive_limit: int = 100000
 
 
 @dc.dataclass
@@ -366,6 +373,9 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     pre = scenario.prefilter
     for field in ("resample_points", "proximity_threshold", "top_k"):
         _require_positive(getattr(pre, field), f"prefilter.{field}")
+    if pre.search not in ("auto", "exhaustive", "branch-and-bound"):
+        raise ScenarioError(f"prefilter.search: unknown {pre.search!r} (choose from auto, exhaustive, branch-and-bound)")
+    _require_positive(pre.exhaustive_limit, "prefilter.exhaustive_limit")
     if pre.resample_points < 2:
         raise ScenarioError(f"prefilter.resample_points: need at least 2, got {pre.resample_points}")
     for field in ("lambda_length", "lambda_proximity", "lambda_smooth"):

@@ -5,7 +5,9 @@ U(2.6, 3.1) m at angle a_k, the angles drawn uniformly and redrawn until every t
 at least ``min_separation`` apart; its goal lies across the centre at angle a_k + pi + U(-0.35,
 0.35) rad and radius U(2.6, 3.1) m, redrawn until goals are as far apart too. Start-goal
 distances are therefore about 5-6 m and the straight lines all pass near the middle. The
-initial heading points at the goal, plus U(-0.3, 0.3) rad. The same seed gives the same
+initial heading points at the goal, plus U(-0.3, 0.3) rad. For more than 5 agents the start
+angles are evenly spaced with a jitter of a quarter gap and the radii grow by 0.15 m per
+agent beyond 5 (uniform angles almost never leave room). The same seed gives the same
 scenario on every machine (numpy's PCG64).
 """
 
@@ -19,7 +21,8 @@ MIN_SEPARATION = 1.2
 
 
 def _ring_points(rng, angles):
-    radius = rng.uniform(2.6, 3.1, len(angles))
+    grow = 0.15 * max(len(angles) - 5, 0)  # more room on the ring for more agents
+    radius = rng.uniform(2.6, 3.1, len(angles)) + grow
     return np.column_stack([radius * np.cos(angles), radius * np.sin(angles)])
 
 
@@ -32,7 +35,11 @@ def random_agents(num_agents: int, seed: int, min_separation: float = MIN_SEPARA
     """The agents of a random crossing (see the module docstring)."""
     rng = np.random.default_rng(seed)
     for _ in range(10000):
-        angles = rng.uniform(0.0, 2 * np.pi, num_agents)
+        if num_agents <= 5:
+            angles = rng.uniform(0.0, 2 * np.pi, num_agents)
+        else:  # uniform angles almost never leave room for 6+ agents: jittered even spacing
+            gap = 2 * np.pi / num_agents
+            angles = rng.uniform(0, 2 * np.pi) + gap * (np.arange(num_agents) + rng.uniform(-0.25, 0.25, num_agents))
         starts = _ring_points(rng, angles)
         goals = _ring_points(rng, angles + np.pi + rng.uniform(-0.35, 0.35, num_agents))
         if _well_separated(starts, min_separation) and _well_separated(goals, min_separation):

@@ -55,7 +55,7 @@ BAD = [
     (TWO + "limits: {omega_min: 0.7}\n", "limits.omega_min: 0.7 is above limits.omega_max 0.5"),
     (TWO + "limitz: {v_max: 1}\n", "limitz: unknown field 'limitz'"),
     (TWO.replace("goal: [4.0, 0.0]", "goal: [4.0, 0.0], colour: red"), "agents[0].colour: unknown field 'colour'"),
-    (TWO + "game: {solver: cplex}\n", "game.solver: unknown solver 'cplex' (choose from snopt, ipopt)"),
+    (TWO + "game: {solver: cplex}\n", "game.solver: unknown solver 'cplex' (choose from snopt, ipopt, sqp-rti)"),
     (TWO + "control: {horizon: 2.5}\n", "control.horizon: expected an integer, got 2.5"),
     (TWO.replace("start: [0.0, 0.0, 0.0]", "start: [0.0, 0.0]"), "agents[0].start: expected [x, y, theta], got [0.0, 0.0]"),
     ("agents: [{name: A, start: [0, 0, 0], goal: [4, 0]\n", "<string>: malformed YAML at line 2, column 1"),

@@ -62,3 +62,25 @@ def test_proximity_cost_counts_agents_in_components_of_size_two_or_more():
             crowded += sizes[sizes >= 2].sum()
         base = sum(tables.base[i][choice[i]] for i in range(n))
         assert np.isclose(scores[flat], base + params.lambda_proximity * crowded / params.resample_points)
+
+
+def test_branch_and_bound_returns_the_exhaustive_top_k():
+    from drake_homogame.benchmarks import planning_configuration
+    from drake_homogame.config import Scenario
+    from drake_homogame.homotopy import plan_all
+    from drake_homogame.homotopy.prefilter import prefilter_top_k_search
+
+    s = Scenario()
+    s.planner.max_length_ratio = 3.0  # keep the detours: larger joint sets
+    checked = 0
+    for n in (3, 4, 5):
+        for seed in range(12):
+            pos, goals = planning_configuration(n, seed)
+            per_agent = plan_all(pos, goals, s.planner, 0.05)
+            for k in (1, 4, 10):
+                exhaustive = prefilter_top_k(per_agent, s.prefilter, DT, k=k)
+                search = prefilter_top_k_search(per_agent, s.prefilter, DT, k=k)
+                assert [c.choice for c in search] == [c.choice for c in exhaustive]
+                np.testing.assert_allclose([c.score for c in search], [c.score for c in exhaustive])
+            checked += int(np.prod([len(p) for p in per_agent])) > 10
+    assert checked >= 20

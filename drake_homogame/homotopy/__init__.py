@@ -9,7 +9,7 @@ import numpy as np
 
 from ..config import PlannerConfig, PrefilterConfig
 from .planner import HomotopyPath, plan_agent, plan_all
-from .prefilter import JointCandidate, prefilter_top_k
+from .prefilter import JointCandidate, prefilter_top_k, prefilter_top_k_search
 from .signatures import h_signature, winding_codes
 
 __all__ = ["HomotopyPath", "JointCandidate", "HomotopyPlan", "homotopy_plan", "plan_agent",
@@ -36,10 +36,14 @@ def homotopy_plan(positions: np.ndarray, goals: np.ndarray, planner: PlannerConf
     t0 = time.perf_counter()
     per_agent = plan_all(np.asarray(positions, float), np.asarray(goals, float), planner, step)
     t1 = time.perf_counter()
-    top = prefilter_top_k(per_agent, prefilter, dt)
+    num_valid = int(np.prod([len(p) for p in per_agent]))
+    search = prefilter.search
+    if search == "auto":
+        search = "branch-and-bound" if num_valid > prefilter.exhaustive_limit else "exhaustive"
+    top = (prefilter_top_k_search if search == "branch-and-bound" else prefilter_top_k)(
+        per_agent, prefilter, dt)
     t2 = time.perf_counter()
-    return HomotopyPlan(tuple(tuple(p) for p in per_agent), tuple(top),
-                        int(np.prod([len(p) for p in per_agent])),
+    return HomotopyPlan(tuple(tuple(p) for p in per_agent), tuple(top), num_valid,
                         1e3 * (t1 - t0), 1e3 * (t2 - t1))
 
 

@@ -180,3 +180,63 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
             proximity=float(prox[0]),
             smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice)))))
     return out
+
+
+def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
+                           dt: float, k: int | None = None,
+                           tables: ScoringTables | None = None) -> list[JointCandidate]:
+    """The same Pi_top as :func:`prefilter_top_k`, without enumerating the Cartesian product.
+
+    Best-first branch and bound over agents in order: a partial assignment's bound is its
+    exact partial score (lengths, smoothness and the proximity of the agents assigned so far;
+    adding agents never lowers it) plus the cheapest length-and-smoothness of every agent
+    still to assign. Complete assignments come off the queue in exact score order, ties by
+    combination index, so the first k are exactly the exhaustive top-k.
+    """
+    import heapq
+
+    k = params.top_k if k is None else k
+    if any(len(p) == 0 for p in per_agent):
+        return []
+    tables = tables or scoring_tables(per_agent, params, dt)
+    N = len(per_agent)
+    W = next(iter(tables.masks.values())).shape[-1] if tables.masks else 1
+    rest = np.concatenate([np.cumsum([b.min() for b in tables.base][::-1])[::-1], [0.0]])
+    scale = params.lambda_proximity / params.resample_points
+
+    def masks_with(choice, masks, i, c):
+        """Per-agent proximity masks after assigning path c to agent i."""
+        new = [m.copy() for m in masks] + [np.zeros(W, dtype=np.uint64)]
+        for j, cj in enumerate(choice):
+            bits = tables.masks[(j, i)][cj, c]
+            new[j] |= bits
+            new[i] |= bits
+        return new
+
+    def score(base, masks):
+        return base + scale * sum(int(np.bitwise_count(m).sum()) for m in masks)
+
+    pad = (-1,) * N
+    heap = [(rest[0], pad, (), 0.0, [])]
+    out = []
+    while heap and len(out) < k:
+        bound, _, choice, base, masks = heapq.heappop(heap)
+        i = len(choice)
+        if i == N:
+            out.append(choice)
+            continue
+        for c in range(tables.counts[i]):
+            b = base + tables.base[i][c]
+            m = masks_with(choice, masks, i, c)
+            new_choice = choice + (c,)
+            heapq.heappush(heap, (score(b, m) + rest[i + 1], new_choice + pad[i + 1:], new_choice, b, m))
+    result = []
+    for choice in out:
+        flat = np.array([np.ravel_multi_index(choice, tables.counts)])
+        s, prox = _score_chunk(tables, params, flat)
+        result.append(JointCandidate(
+            paths=tuple(per_agent[i][c] for i, c in enumerate(choice)), score=float(s[0]),
+            choice=choice, length=float(sum(tables.length[i][c] for i, c in enumerate(choice))),
+            proximity=float(prox[0]),
+            smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice)))))
+    return result
