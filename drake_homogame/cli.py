@@ -189,6 +189,8 @@ def cmd_benchmark(args) -> int:
         raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
     out = Path(args.out or f"out/benchmark_{args.which}")
     common = dict(workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    if args.which in ("table1", "stress", "irrational") and args.solver:
+        common["solver"] = args.solver
     if args.which == "table1":
         r = evaluation.run_table1(args.trials, args.agents[0], out, controllers=args.controllers,
                                   time_limit=args.time_limit, **common)
@@ -256,6 +258,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--scheduler", help="run on a Dask cluster instead, e.g. tcp://HOST:8786")
     bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
     bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
+    bm.add_argument("--solver", choices=["snopt", "ipopt", "sqp-rti"],
+                    help="table1, stress, irrational: the games' solver (default: the scenario's, SNOPT)")
     bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
                     help="timing: the game solver modes to compare (default snopt sqp-rti)")
     bm.set_defaults(func=cmd_benchmark)

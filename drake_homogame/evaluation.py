@@ -208,10 +208,15 @@ def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | N
 # --------------------------------------------------------------------------------------
 
 
-def table1_jobs(trials: int, agents: int, controllers, time_limit=None, first_seed: int = 0) -> list:
-    return [{"kind": "run", "controller": c, "agents": agents, "seed": first_seed + t,
+def table1_jobs(trials: int, agents: int, controllers, time_limit=None, first_seed: int = 0,
+                solver=None) -> list:
+    jobs = [{"kind": "run", "controller": c, "agents": agents, "seed": first_seed + t,
              "time_limit": time_limit, "keep_trajectory": t == 0}
             for t in range(trials) for c in controllers]
+    if solver:
+        for j in jobs:
+            j["solver"] = solver
+    return jobs
 
 
 def _mean_std(values) -> dict:
@@ -360,9 +365,10 @@ def plot_table1(results: list, controllers, out: Path) -> list:
 
 
 def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
-               workers: int = 1, scheduler=None, resume=False, time_limit=None, progress=True) -> dict:
+               workers: int = 1, scheduler=None, resume=False, time_limit=None, progress=True,
+               solver=None) -> dict:
     out = Path(out)
-    jobs = table1_jobs(trials, agents, controllers, time_limit)
+    jobs = table1_jobs(trials, agents, controllers, time_limit, solver=solver)
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "table1")
     summary = table1_summary(results, controllers)
     md = table1_markdown(summary, trials, agents)
@@ -380,11 +386,11 @@ def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "ba
 
 
 def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
-                   workers: int = 1, scheduler=None, resume=False, progress=True) -> dict:
+                   workers: int = 1, scheduler=None, resume=False, progress=True, solver=None) -> dict:
     """The irrational case for every controller: a side-by-side figure and an outcome table."""
     out = Path(out)
     jobs = [{"kind": "run", "controller": c, "scenario": str(scenario_path), "agents": 0, "seed": 0,
-             "keep_trajectory": True} for c in controllers]
+             "keep_trajectory": True, **({"solver": solver} if solver else {})} for c in controllers]
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "irrational")
     lines = ["| controller | success | collisions | min inter-agent dist [m] | solver failures | "
              "completion times [s] |", "|---|---|---|---|---|---|"]
@@ -407,11 +413,12 @@ def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline"
 
 
 def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-               resume=False, time_limit=None, progress=True) -> dict:
+               resume=False, time_limit=None, progress=True, solver=None) -> dict:
     """The homotopy controller on many seeded scenarios: crashes (must be 0), collisions,
     timeouts and solver fallbacks, with every failing seed listed."""
     out = Path(out)
-    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit}
+    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit,
+             **({"solver": solver} if solver else {})}
             for n in agent_counts for t in range(trials)]
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "stress")
     report = {}

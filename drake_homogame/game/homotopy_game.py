@@ -8,7 +8,9 @@ For every candidate of Pi_top (this tick's plan):
    agent i in some candidate of Pi_top, and this candidate's class H_c^i != H_p^i}, with H_p
    the joint class selected at the previous tick.
 
-The cheapest feasible candidate is applied (its u_0). Each candidate is warm-started from
+The cheapest feasible candidate is applied (its u_0). A candidate whose penalty alone is at
+least the best cost found so far is not solved (Phi_h >= 0: it cannot win). Each candidate is
+warm-started from
 last tick's solution of the same joint class when there is one, else from its references.
 Infeasible candidates are skipped; if all fail, the MPC falls back (``mpc.fallback_tick``).
 """
@@ -33,6 +35,9 @@ def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | 
         if tuple(p) in available[i] and tuple(c) != tuple(p):
             n += 1
     return n * lambda_pen
+
+
+SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
 
 
 class HomotopyGame:
@@ -95,6 +100,10 @@ class HomotopyGame:
         solutions = [None] * K
         game_time = 0.0
         for k, (cand, cls) in enumerate(zip(candidates, classes)):
+            penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
+            if penalties[k] >= np.min(costs):
+                statuses[k] = SKIPPED  # Phi_h >= 0, so this candidate cannot beat the best
+                continue
             refs = self.references(x, cand)
             warm = None
             for slot in np.flatnonzero(m["cache_valid"] > 0.5):
@@ -107,7 +116,6 @@ class HomotopyGame:
             sol = self.ocp.solve(x, refs, *warm)
             game_time += sol.solve_time
             statuses[k] = sol.status
-            penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
             if sol.success:
                 solutions[k] = sol
                 costs[k] = sol.cost + penalties[k]
