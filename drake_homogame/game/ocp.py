@@ -119,17 +119,30 @@ def _pair_pattern(horizon: int):
     return k, 2 * k + offs
 
 
+def distance_constraint_values(p_i: np.ndarray, p_j: np.ndarray):
+    """g_b: ||p^i_k - p^j_k||^2 for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j)."""
+    e = p_i - p_j
+    return np.einsum("ij,ij->i", e, e), 2 * e, -2 * e
+
+
+def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp: np.ndarray) -> list:
+    """Per pair, the margin at k = 1..T: ``full_margin``, or, for a pair already closer,
+    ramping back from the current distance: min(full, d_0 - 0.02 + ramp_k)."""
+    out = []
+    for i, j in pairs:
+        d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
+        out.append(np.minimum(full_margin, max(d0 - 0.02, 0.0) + ramp))
+    return out
+
+
 def _distance_callback(horizon: int):
     """||p^i_k - p^j_k||^2 for k = 1..T (eq. potential_BASE, g_b)."""
     T = horizon
     rows, cols = _pair_pattern(T)
 
     def value_and_jacobian(z):
-        pi = z[:2 * T].reshape(T, 2)
-        pj = z[2 * T:].reshape(T, 2)
-        e = pi - pj
-        entries = np.concatenate([2 * e, -2 * e], axis=1)
-        return np.einsum("ij,ij->i", e, e), entries.reshape(-1)
+        g, dgi, dgj = distance_constraint_values(z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2))
+        return g, np.concatenate([dgi, dgj], axis=1).reshape(-1)
 
     return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
 
@@ -312,9 +325,8 @@ class PotentialGameOcp:
             self._tracking[i].evaluator().UpdateCoefficients(
                 np.diag(diag), (-2.0 * wk * r).reshape(-1), float(np.sum(wk * r * r)), True)
         self._tau[:] = references[:, 1:, :]
-        for n, (i, j) in enumerate(self.pairs):
-            d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
-            margin = np.minimum(self._full_margin, max(d0 - 0.02, 0.0) + self._ramp)
+        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
+        for n, margin in enumerate(margins):
             if self.coupling == "distance":
                 self._pair_bindings[n].evaluator().set_bounds(margin ** 2, np.full(T, np.inf))
             else:

@@ -24,8 +24,8 @@ from scipy import sparse
 
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
 from ..dynamics import unicycle_step_with_jacobians
-from .ocp import (COUPLINGS, OcpSolution, guess_from_references, homotopy_constraint_values,
-                  potential)
+from .ocp import (COUPLINGS, OcpSolution, coupling_margins, distance_constraint_values,
+                  guess_from_references, homotopy_constraint_values, potential)
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
 
@@ -153,13 +153,6 @@ class SqpRtiOcp:
         U = np.stack([z[self._u_base[i]:self._u_base[i] + 2 * T].reshape(T, 2) for i in range(self.num_agents)])
         return X, U
 
-    def _margins(self, x_init: np.ndarray) -> list:
-        out = []
-        for i, j in self.pairs:
-            d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
-            out.append(np.minimum(self._full_margin, max(d0 - 0.02, 0.0) + self._ramp))
-        return out
-
     def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: list):
         """Per pair: constraint values c (T,), Jacobians wrt p_i, p_j (T, 2), and the bound:
         distance c = |p_i - p_j|^2 >= margin^2, homotopy c = g_h <= 0 (margin inside g_h)."""
@@ -167,8 +160,7 @@ class SqpRtiOcp:
         for (i, j), margin in zip(self.pairs, margins):
             pi, pj = X[i, 1:, :2], X[j, 1:, :2]
             if self.coupling == "distance":
-                e = pi - pj
-                out.append((np.einsum("ij,ij->i", e, e), 2 * e, -2 * e, margin ** 2))
+                out.append((*distance_constraint_values(pi, pj), margin ** 2))
             else:
                 g, dgi, dgj = homotopy_constraint_values(pi, pj, references[i, 1:], margin, self.epsilon)
                 out.append((g, dgi, dgj, np.zeros_like(g)))
@@ -191,7 +183,7 @@ class SqpRtiOcp:
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
         N, T = self.num_agents, self.horizon
-        margins = self._margins(x_init)
+        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
         for _ in range(max(1, self.game.rti_iterations)):
             status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins)
             if status not in STATUS_SOLVED:
