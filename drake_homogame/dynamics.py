@@ -40,13 +40,8 @@ def _sinc_and_derivative(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return s, ds
 
 
-def unicycle_step(states: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
-    """Exact zero-order-hold step of ``unicycle_derivatives``; arrays of shape (..., 3), (..., 2)."""
-    return unicycle_step_with_jacobians(states, commands, dt)[0]
-
-
-def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: float):
-    """Next states and the Jacobians d(next)/d(state) (..., 3, 3) and d(next)/d(command) (..., 3, 2)."""
+def _step_terms(states, commands, dt):
+    """What the step and its Jacobians share: next states and the intermediate terms."""
     states = np.asarray(states, dtype=float)
     commands = np.asarray(commands, dtype=float)
     theta = states[..., 2]
@@ -57,11 +52,21 @@ def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: f
     phi = theta + a
     c, sn = np.cos(phi), np.sin(phi)
     dist = v * dt * s
-
     nxt = np.empty(np.broadcast_shapes(states.shape, commands.shape[:-1] + (3,)))
     nxt[..., 0] = states[..., 0] + dist * c
     nxt[..., 1] = states[..., 1] + dist * sn
     nxt[..., 2] = theta + omega * dt
+    return nxt, v, s, ds, c, sn, dist
+
+
+def unicycle_step(states: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
+    """Exact zero-order-hold step of ``unicycle_derivatives``; arrays of shape (..., 3), (..., 2)."""
+    return _step_terms(states, commands, dt)[0]
+
+
+def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: float):
+    """Next states and the Jacobians d(next)/d(state) (..., 3, 3) and d(next)/d(command) (..., 3, 2)."""
+    nxt, v, s, ds, c, sn, dist = _step_terms(states, commands, dt)
 
     shape = nxt.shape[:-1]
     jx = np.zeros(shape + (3, 3))

@@ -55,7 +55,7 @@ class HomotopyGame:
         self.ocp = make_ocp(N, scenario.control, scenario.limits, scenario.weights,
                             scenario.game, coupling="homotopy",
                             beta_r=h.beta_o * h.r_o, epsilon=h.epsilon)
-        C = max(N - 1, 1)
+        C = N - 1  # codes per agent (scenarios have at least 2 agents)
         self._packer = Packer({
             **PlanMemory.shapes(N, T),
             "has_previous": (1,), "previous_class": (N, C),
@@ -81,7 +81,7 @@ class HomotopyGame:
 
     def candidate_class(self, candidate) -> np.ndarray:
         """The joint class as an (N, N-1) array of codes."""
-        return np.array([p.codes if p.codes else (0,) for p in candidate.paths], dtype=float)
+        return np.array([p.codes for p in candidate.paths], dtype=float)
 
     def step(self, x: np.ndarray, memory: np.ndarray, plan):
         s = self.scenario
