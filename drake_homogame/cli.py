@@ -59,13 +59,14 @@ def _load(args):
     return scenario
 
 
-def _run_and_save(scenario, out: Path):
-    """Simulate; write metrics.json and trajectories.csv (before any plot); print the table."""
-    from .diagram import simulate
+def _run_and_save(scenario, out: Path, mcap: Path | None = None):
+    """Simulate (or run on the robots of ``scenario.plant``); write metrics.json and
+    trajectories.csv (before any plot); print the table."""
+    from .diagram import run_scenario
     from .metrics import compute_metrics, format_metrics_table, write_metrics
 
     out.mkdir(parents=True, exist_ok=True)
-    result = simulate(scenario)
+    result = run_scenario(scenario, out, mcap)
     metrics = compute_metrics(result)
     write_metrics(metrics, out / "metrics.json")
     write_trajectories_csv(result, out / "trajectories.csv")
@@ -78,14 +79,50 @@ def cmd_run(args) -> int:
 
     scenario = _load(args)
     stem = f"random{args.agents}_seed{args.seed}" if args.seed is not None else resolve_scenario(args.scenario).stem
+    if args.sim:
+        scenario.plant = None
+    elif args.plant:
+        if scenario.plant is None:
+            raise ScenarioError("--plant: the scenario has no plant section")
+        host, _, port = args.plant.rpartition(":")
+        if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+            raise ScenarioError(f"--plant: expected HOST:PORT, got {args.plant!r}")
+        scenario.plant.host, scenario.plant.port = host, int(port)
     out = Path(args.out or f"out/{stem}_{scenario.controller}")
-    result = _run_and_save(scenario, out)
-    written = [out / "metrics.json", out / "trajectories.csv",
-               plot_trajectories(result, out / "trajectories.png")]
+    mcap = Path(args.mcap) if args.mcap else None
+    result = _run_and_save(scenario, out, mcap)
+    written = [out / "metrics.json", out / "trajectories.csv"]
+    if scenario.plant is not None:
+        written.append(out / scenario.plant.log)
+    elif mcap is not None:
+        written.append(mcap)
+    written.append(plot_trajectories(result, out / "trajectories.png"))
     if args.gif:
         written.append(animate_trajectories(result, out / "trajectories.gif"))
     print("wrote " + ", ".join(str(p) for p in written))
+    if result.termination == "interrupted":
+        print("homogame: interrupted; zeros were sent and the logs above are complete", file=sys.stderr)
+        return 130
     return 0
+
+
+def cmd_rig(args) -> int:
+    """Serve a FakeJackalLab for the scenario's plant: rehearse a hardware run offline."""
+    import time
+
+    from .hardware.rig import FakeJackalLab
+
+    scenario = _load(args)
+    if scenario.plant is None:
+        raise ScenarioError("plant: the scenario has no plant section to stand in for")
+    lab = FakeJackalLab.from_scenario(scenario, port=args.port if args.port is not None
+                                      else scenario.plant.port)
+    lab.host = args.host
+    with lab:
+        print(f"rosbridge test lab on ws://{lab.host}:{lab.port} with "
+              f"{', '.join(scenario.agent_names)}; Ctrl-C stops", flush=True)
+        while True:
+            time.sleep(1.0)
 
 
 def cmd_compare(args) -> int:
@@ -224,7 +261,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gif", action="store_true", help="also write an animated GIF")
     run.add_argument("--seed", type=int, help="run the seeded random scenario of the benchmarks instead")
     run.add_argument("--agents", type=int, default=3, help="agents of the --seed scenario (default 3)")
+    run.add_argument("--mcap", help="also write an MCAP log of the simulation to this file "
+                     "(a run on hardware always writes DIR/<plant.log>)")
+    run.add_argument("--sim", action="store_true",
+                     help="simulate a scenario that has a plant section instead of driving the robots")
+    run.add_argument("--plant", metavar="HOST:PORT",
+                     help="the rosbridge server to drive (overrides plant.host and plant.port)")
     run.set_defaults(func=cmd_run)
+
+    rig = sub.add_parser("rig", help="serve an offline rosbridge lab that simulates the scenario's Jackals and VICON")
+    rig.add_argument("scenario", help="a scenario with a plant section, e.g. jackal_lab")
+    rig.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1)")
+    rig.add_argument("--port", type=int, help="port (default: the plant's port; 0 = any free port)")
+    rig.set_defaults(func=cmd_rig)
 
     cmp_ = sub.add_parser("compare", help="run several controllers on one scenario; side-by-side figure")
     cmp_.add_argument("scenario", nargs="?", help=scenario_help)
@@ -282,6 +331,12 @@ def main(argv=None) -> int:
     except ScenarioError as exc:
         print(f"homogame: error: {exc}", file=sys.stderr)
         return 2
+    except RuntimeError as exc:
+        from .hardware.fleet import FleetError
+        if not isinstance(exc, FleetError):
+            raise
+        print(f"homogame: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("homogame: interrupted", file=sys.stderr)
         return 130

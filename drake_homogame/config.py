@@ -191,6 +191,58 @@ class SimulationConfig:
 
 
 @dc.dataclass
+class HardwareAgentConfig:
+    """One agent on hardware: its VICON subject topic and, for a robot, its ``cmd_vel`` topic.
+
+    An agent with an empty ``cmd_vel_topic`` is observed only (a tracked person): its pose is
+    read and it is a player in the game, but no command is ever sent to it.
+    """
+
+    name: str = ""
+    vicon_topic: str = ""      # geometry_msgs/TransformStamped, e.g. /vicon/jackal1/jackal1
+    cmd_vel_topic: str = ""    # geometry_msgs/Twist, e.g. /j100_0001/cmd_vel; "" = observed only
+
+
+@dc.dataclass
+class SafetyConfig:
+    """Hardware safety (issue 7): command filtering, pose checks and watchdogs.
+
+    A pose older than ``pose_timeout``, a pose that moved faster than ``max_pose_speed`` since
+    the previous one (plus ``pose_jump_margin`` for VICON noise), a NaN pose or a lost link
+    latch a fault: zero commands at once and no motion until re-armed. ``watchdog_periods``
+    control periods without a Simulator tick send zeros (not latched: motion resumes with
+    the ticks). Commands are clamped to the limits and rate-limited per tick.
+    """
+
+    pose_timeout: float = 0.2
+    max_pose_speed: float = 3.0
+    pose_jump_margin: float = 0.1
+    max_linear_acceleration: float = 1.0
+    max_linear_deceleration: float = 2.0
+    max_angular_acceleration: float = 2.0
+    watchdog_periods: int = 3
+    watchdog_rate: float = 50.0
+
+
+@dc.dataclass
+class PlantConfig:
+    """The real robots in place of the simulated ones (DESIGN.md section 8): a rosbridge v2
+    server at ``host:port``, one entry per scenario agent. ``limits`` (default: the game's
+    bounds) are what commands are clamped to. ``log`` is the MCAP file of the run, relative to
+    the run's output directory."""
+
+    host: str = "127.0.0.1"
+    port: int = 9090
+    agents: List[HardwareAgentConfig] = dc.field(default_factory=list)
+    limits: Optional[LimitsConfig] = None
+    safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
+    connect_timeout: float = 10.0
+    reconnect_delay: float = 0.5
+    realtime_rate: float = 1.0
+    log: str = "run.mcap"
+
+
+@dc.dataclass
 class Scenario:
     """A whole scenario file."""
 
@@ -205,6 +257,7 @@ class Scenario:
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     prefilter: PrefilterConfig = dc.field(default_factory=PrefilterConfig)
     simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
+    plant: Optional[PlantConfig] = None
 
     @property
     def num_agents(self) -> int:
@@ -213,6 +266,14 @@ class Scenario:
     @property
     def agent_names(self) -> list[str]:
         return [a.name for a in self.agents]
+
+    def game_driven(self) -> list[bool]:
+        """Per agent: True when the game's command drives it (not scripted, not observed only
+        on hardware). Only these agents must reach their goals."""
+        observed = set()
+        if self.plant is not None:
+            observed = {a.name for a in self.plant.agents if not a.cmd_vel_topic}
+        return [a.scripted is None and a.name not in observed for a in self.agents]
 
 
 # --------------------------------------------------------------------------------------
@@ -386,6 +447,9 @@ def validate_scenario(scenario: Scenario) -> Scenario:
             f"controller: unknown controller {scenario.controller!r} (choose from {', '.join(CONTROLLERS)})"
         )
 
+    if scenario.plant is not None:
+        _validate_plant(scenario)
+
     # Starts must be clear of each other, and goals of each other (2 x robot radius), else the
     # run begins or ends in a collision. A goal at another agent's start is allowed (a swap).
     clearance = 2.0 * sim.robot_radius
@@ -404,6 +468,44 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                 f"agents[{n}].goal: {_fmt(agent.goal)} equals its start {_fmt(agent.start[:2])}"
             )
     return scenario
+
+
+def _validate_plant(scenario: Scenario) -> None:
+    plant = scenario.plant
+    if not plant.host:
+        raise ScenarioError("plant.host: must not be empty")
+    if not 1 <= plant.port <= 65535:
+        raise ScenarioError(f"plant.port: must be 1..65535, got {plant.port}")
+    for field in ("connect_timeout", "reconnect_delay", "realtime_rate"):
+        _require_positive(getattr(plant, field), f"plant.{field}")
+    for field in dc.fields(SafetyConfig):
+        _require_positive(getattr(plant.safety, field.name), f"plant.safety.{field.name}")
+    if plant.limits is not None:
+        lim = plant.limits
+        if lim.v_min > lim.v_max or lim.omega_min > lim.omega_max:
+            raise ScenarioError(f"plant.limits: a minimum is above its maximum in {_fmt(dc.asdict(lim))}")
+    names = scenario.agent_names
+    seen = []
+    for n, entry in enumerate(plant.agents):
+        where = f"plant.agents[{n}]"
+        if entry.name not in names:
+            raise ScenarioError(f"{where}.name: {entry.name!r} is not an agent of the scenario "
+                                f"(agents: {', '.join(names)})")
+        if entry.name in seen:
+            raise ScenarioError(f"{where}.name: duplicate name {entry.name!r}")
+        seen.append(entry.name)
+        if not entry.vicon_topic.startswith("/"):
+            raise ScenarioError(f"{where}.vicon_topic: expected a topic name like "
+                                f"/vicon/<subject>/<subject>, got {entry.vicon_topic!r}")
+        if entry.cmd_vel_topic and not entry.cmd_vel_topic.startswith("/"):
+            raise ScenarioError(f"{where}.cmd_vel_topic: expected a topic name like "
+                                f"/j100_0001/cmd_vel or \"\" (observed only), got {entry.cmd_vel_topic!r}")
+    missing = [name for name in names if name not in seen]
+    if missing:
+        raise ScenarioError(f"plant.agents: no entry for agent {missing[0]!r} "
+                            "(every agent needs its VICON topic)")
+    if not any(e.cmd_vel_topic for e in plant.agents):
+        raise ScenarioError("plant.agents: no agent has a cmd_vel_topic, nothing would move")
 
 
 def _one_line(exc: BaseException) -> str:

@@ -4,17 +4,27 @@
                                      └──► planner ──► controller ``plan`` (homotopy game)
     controller ``command`` ──► command_demux ──► each robot's ``command``
                                  (a scripted agent's robot takes its ScriptedAgent's command)
-    joint state, commands, controller diagnostics ──► VectorLogSinks at dt
+    robots' ``status`` ──► plant_status_mux
+    joint state, commands, controller diagnostics ──► VectorLogSinks at dt (and McapLogger)
+
+A robot is a ``UnicycleRobot`` (simulation) or a ``JackalInterface`` (hardware, when a
+``JackalFleet`` is given); both have the ports ``command``, ``state`` and ``status``, and
+the diagram exports ``joint_state``, ``command``, ``diagnostics`` and ``plant_status``
+either way, so the controller part is the same.
 """
 
 from __future__ import annotations
 
 import dataclasses as dc
+import signal
+import sys
+import threading
 import time
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
+from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
 
@@ -25,6 +35,7 @@ from .game.homotopy_game import HomotopyGame
 from .systems import PotentialGameMpc, ScriptedAgent, UnicycleRobot
 from .systems.nh_orca import NhOrcaController
 from .systems.planner import HomotopyPlanner
+from .systems.robot import STATUS_SIZE
 
 CONTROLLER_NAME = "controller"
 
@@ -54,8 +65,23 @@ class DiagramHandles:
     diagnostics_logger: object
 
 
-def build_diagram(scenario: Scenario, controller=None) -> DiagramHandles:
-    """Wire robots, scripted agents, the controller and loggers for ``scenario``."""
+EXPORTED_OUTPUTS = ("joint_state", "command", "diagnostics", "plant_status")
+
+
+def make_robot_system(scenario: Scenario, n: int, fleet=None):
+    """Agent n's plant: a simulated UnicycleRobot, or its JackalInterface on ``fleet``."""
+    agent = scenario.agents[n]
+    if fleet is None:
+        return UnicycleRobot(agent.start)
+    from .systems.jackal import JackalInterface
+    return JackalInterface(fleet, agent.name, scenario.control.dt)
+
+
+def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> DiagramHandles:
+    """Wire robots, scripted agents, the controller and loggers for ``scenario``.
+
+    ``fleet`` (a connected ``hardware.fleet.JackalFleet``) puts the real robots in place of
+    the simulated ones; ``log`` (an ``McapRunLog``) adds an ``McapLogger``."""
     N, dt = scenario.num_agents, scenario.control.dt
     builder = DiagramBuilder()
     controller = builder.AddNamedSystem(
@@ -68,11 +94,13 @@ def build_diagram(scenario: Scenario, controller=None) -> DiagramHandles:
         planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario))
         builder.Connect(mux.get_output_port(0), planner.GetInputPort("joint_state"))
         builder.Connect(planner.GetOutputPort("plan"), controller.GetInputPort("plan"))
+    status_mux = builder.AddNamedSystem("plant_status_mux", Multiplexer([STATUS_SIZE] * N))
     robots = []
     for n, agent in enumerate(scenario.agents):
-        robot = builder.AddNamedSystem(agent.name, UnicycleRobot(agent.start))
+        robot = builder.AddNamedSystem(agent.name, make_robot_system(scenario, n, fleet))
         robots.append(robot)
         builder.Connect(robot.GetOutputPort("state"), mux.get_input_port(n))
+        builder.Connect(robot.GetOutputPort("status"), status_mux.get_input_port(n))
         if agent.scripted is not None:
             script = builder.AddNamedSystem(
                 f"{agent.name}_script", ScriptedAgent(agent.scripted, scenario.limits, dt))
@@ -86,6 +114,17 @@ def build_diagram(scenario: Scenario, controller=None) -> DiagramHandles:
     command_logger.set_name("command_logger")
     diagnostics_logger = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, dt)
     diagnostics_logger.set_name("diagnostics_logger")
+    outputs = dict(zip(EXPORTED_OUTPUTS, (
+        mux.get_output_port(0), controller.GetOutputPort("command"),
+        controller.GetOutputPort("diagnostics"), status_mux.get_output_port(0))))
+    for name, port in outputs.items():
+        builder.ExportOutput(port, name)
+    if log is not None:
+        from .systems.mcap_logger import McapLogger
+        mcap = builder.AddNamedSystem("mcap_logger", McapLogger(
+            scenario, controller.diagnostic_fields, log))
+        for name, port in outputs.items():
+            builder.Connect(port, mcap.GetInputPort(name))
     diagram = builder.Build()
     diagram.set_name(f"homogame_{scenario.controller}")
     return DiagramHandles(diagram, controller, robots, state_logger, command_logger,
@@ -105,23 +144,30 @@ class SimulationResult:
     diagnostics: dict         # field -> (C,) per tick
     wall_time: float
     sim_time: float
+    termination: str = "time limit"  # or "goals reached", "interrupted" (Ctrl-C)
 
 
 def goals_reached(scenario: Scenario, joint_state: np.ndarray) -> bool:
-    """Every non-scripted agent within goal tolerance."""
+    """Every agent the game drives (``Scenario.game_driven``) within goal tolerance."""
     tol = scenario.simulation.goal_tolerance
-    for n, agent in enumerate(scenario.agents):
-        if agent.scripted is None and np.hypot(*(joint_state[3 * n:3 * n + 2] - agent.goal)) > tol:
+    for n, (agent, driven) in enumerate(zip(scenario.agents, scenario.game_driven())):
+        if driven and np.hypot(*(joint_state[3 * n:3 * n + 2] - agent.goal)) > tol:
             return False
     return True
 
 
-def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None) -> SimulationResult:
-    """Advance the Simulator until every agent is at its goal or the time limit passes."""
+def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
+             realtime_rate: float = 0.0) -> SimulationResult:
+    """Advance the Simulator until every agent is at its goal or the time limit passes.
+
+    Ctrl-C ends the run early (``termination == "interrupted"``) and keeps what was logged.
+    ``realtime_rate`` > 0 paces the Simulator against the wall clock (hardware: 1)."""
     handles = handles or build_diagram(scenario)
     diagram = handles.diagram
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(scenario.simulation.integrator_accuracy)
+    if realtime_rate > 0:
+        simulator.set_target_realtime_rate(realtime_rate)
     mux = diagram.GetSubsystemByName("joint_state_mux")
 
     def monitor(root_context):
@@ -133,7 +179,12 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None) -> Si
     simulator.set_monitor(monitor)
     start = time.perf_counter()
     simulator.Initialize()
-    simulator.AdvanceTo(scenario.simulation.time_limit)
+    try:
+        status = simulator.AdvanceTo(scenario.simulation.time_limit)
+        reached = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+        termination = "goals reached" if reached else "time limit"
+    except KeyboardInterrupt:
+        termination = "interrupted"
     wall = time.perf_counter() - start
     context = simulator.get_context()
     N = scenario.num_agents
@@ -160,4 +211,55 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None) -> Si
         states=states.reshape(len(times), N, STATE_SIZE), command_times=ctimes,
         commands=commands.reshape(len(ctimes), N, INPUT_SIZE),
         diagnostics={f: diag[:, m] for m, f in enumerate(fields)},
-        wall_time=wall, sim_time=float(context.get_time()))
+        wall_time=wall, sim_time=float(context.get_time()), termination=termination)
+
+
+def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) -> SimulationResult:
+    """The scenario on the real robots of ``scenario.plant``, in real time.
+
+    Connects (``JackalFleet.connect``: raises FleetError when the server or a VICON subject
+    is missing), builds the hardware diagram with an MCAP log at ``log_path``, arms and runs.
+    However the run ends (goals, time limit, Ctrl-C, an exception) every robot gets zeros and
+    the MCAP file is finished. While it runs, SIGUSR1 (``kill -USR1 PID``) or Enter on the
+    terminal re-arms after a latched fault."""
+    from .hardware.fleet import JackalFleet
+    from .mcap_log import McapRunLog
+
+    with McapRunLog(log_path) as log, JackalFleet(scenario, log=log) as fleet:
+        fleet.connect()
+        handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log)
+        restore = _operator_rearm(fleet)
+        try:
+            fleet.start()
+            return simulate(scenario, handles, realtime_rate=scenario.plant.realtime_rate)
+        finally:
+            restore()
+
+
+def _operator_rearm(fleet):
+    """SIGUSR1 and Enter (on a terminal) ask the fleet to re-arm; returns the undo."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGUSR1"):
+        return lambda: None
+    previous = signal.signal(signal.SIGUSR1, lambda *_: fleet.request_rearm())
+    if sys.stdin is not None and sys.stdin.isatty():
+        def read_lines():
+            for _line in sys.stdin:
+                fleet.request_rearm()
+        threading.Thread(target=read_lines, name="rearm-console", daemon=True).start()
+        print("[jackal] running; after a fault press Enter (or kill -USR1 %d) to re-arm" %
+              __import__("os").getpid(), flush=True)
+    return lambda: signal.signal(signal.SIGUSR1, previous)
+
+
+def run_scenario(scenario: Scenario, out: Optional[Path] = None,
+                 mcap: Optional[Path] = None) -> SimulationResult:
+    """Simulate, or run on hardware when the scenario has a ``plant`` (its MCAP log goes to
+    ``out / plant.log``); ``mcap`` also logs a simulation."""
+    if scenario.plant is not None:
+        log = Path(scenario.plant.log)
+        return run_on_jackals(scenario, log if log.is_absolute() or out is None else out / log)
+    if mcap is None:
+        return simulate(scenario)
+    from .mcap_log import McapRunLog
+    with McapRunLog(mcap) as log:
+        return simulate(scenario, build_diagram(scenario, log=log))

@@ -42,6 +42,7 @@ def compute_metrics(result) -> dict:
     sim = scenario.simulation
     times, states = result.times, result.states
     agents = []
+    driven = scenario.game_driven()
     for n, agent in enumerate(scenario.agents):
         dist = np.linalg.norm(states[:, n, :2] - np.asarray(agent.goal), axis=1)
         hit = np.flatnonzero(dist <= sim.goal_tolerance)
@@ -51,6 +52,7 @@ def compute_metrics(result) -> dict:
         agents.append({
             "name": agent.name,
             "scripted": agent.scripted is not None,
+            "observed": agent.scripted is None and not driven[n],
             "reached": reached,
             "completion_time": float(times[end]) if reached else None,
             "path_length": path,
@@ -59,7 +61,7 @@ def compute_metrics(result) -> dict:
     collisions = count_collisions(states, sim.robot_radius)
     diag = result.diagnostics
     failures = int(diag["failures"][-1]) if "failures" in diag and len(diag["failures"]) else 0
-    rational = [a for a in agents if not a["scripted"]]
+    rational = [a for a, d in zip(agents, driven) if d]
     metrics = {
         "controller": result.controller,
         "success": bool(all(a["reached"] for a in rational) and collisions == 0),
@@ -67,6 +69,7 @@ def compute_metrics(result) -> dict:
         "solver_failures": failures,
         "sim_time": float(result.sim_time),
         "wall_time": float(result.wall_time),
+        "termination": result.termination,
         "min_inter_agent_distance": float(d.min()) if d.size else None,
         "mean_inter_agent_distance": float(d.mean()) if d.size else None,
         "agents": agents,
@@ -88,7 +91,7 @@ def format_metrics_table(metrics: dict) -> str:
              f"{'agent':<10}{'reached':>9}{'time [s]':>11}{'path [m]':>11}"]
     for a in metrics["agents"]:
         t = f"{a['completion_time']:.2f}" if a["completion_time"] is not None else "-"
-        tag = " (scripted)" if a["scripted"] else ""
+        tag = " (scripted)" if a["scripted"] else " (observed)" if a.get("observed") else ""
         lines.append(f"{a['name']:<10}{str(a['reached']):>9}{t:>11}{a['path_length']:>11.2f}{tag}")
     mind, meand = metrics["min_inter_agent_distance"], metrics["mean_inter_agent_distance"]
     lines.append(f"inter-agent distance: min {mind:.2f} m, mean {meand:.2f} m   "

@@ -63,11 +63,16 @@ class HomotopyGame:
             "cache_states": (K, N, T + 1, 3), "cache_commands": (K, N, T, 2),
         })
         self.memory_size = self._packer.size
+        names = scenario.agent_names
+        # The selected joint class: the code (CW -1, S 0, CCW +1) of agent i w.r.t. agent j,
+        # NaN on a fallback tick. Others are in index order, as in HomotopyPath.others.
+        self.class_fields = tuple(f"class_{names[i]}_{names[j]}"
+                                  for i in range(N) for j in range(N) if j != i)
         self.diagnostic_fields = (
             "planner_ms", "prefilter_ms", "game_ms", "total_ms", "status", "solved", "failures",
             "class_switches", "selected", "feasible", "num_valid",
             *[f"cost_{k}" for k in range(K)], *[f"penalty_{k}" for k in range(K)],
-            *[f"status_{k}" for k in range(K)])
+            *[f"status_{k}" for k in range(K)], *self.class_fields)
 
     def initial_memory(self) -> np.ndarray:
         empty = PlanMemory.empty(self.num_agents, self.horizon)
@@ -133,7 +138,8 @@ class HomotopyGame:
             m_new = dict(m, **tick.memory.as_arrays())
             m_new["cache_age"] = [cache_age + 1]
             diag.update(status=float(statuses[0]) if candidates else 0.0, solved=0.0,
-                        failures=1.0, class_switches=0.0, selected=-1.0)
+                        failures=1.0, class_switches=0.0, selected=-1.0,
+                        **dict.fromkeys(self.class_fields, np.nan))
             return tick.command, self._packer.pack(**m_new), diag
 
         best = int(np.argmin(costs))
@@ -156,5 +162,6 @@ class HomotopyGame:
             cache_age=[0.0], cache_valid=cache_valid, cache_class=cache_class,
             cache_states=cache_states, cache_commands=cache_commands)
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
-                    class_switches=float(switches), selected=float(best))
+                    class_switches=float(switches), selected=float(best),
+                    **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))
         return tick.command, memory, diag

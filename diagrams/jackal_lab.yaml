@@ -1,0 +1,35 @@
+# The paper's hardware trial: two Clearpath Jackals cross a VICON room while a person, tracked
+# by VICON but never commanded, walks through the middle. `homogame run diagrams/jackal_lab.yaml`
+# drives the real robots (README "Running on Jackals"); without the `plant` section the same
+# file simulates (the person then walks the `scripted` waypoints, as `homogame rig` does).
+agents:                 # the robots of irrational_crossing.yaml (paper Fig. 4b)
+  - name: R1
+    start: [-3.5, -0.3, 0.0]
+    goal: [3.0, 0.4]
+  - name: R2
+    start: [1.3, -2.6, 2.0]
+    goal: [-1.6, 2.9]
+  - name: H             # the pedestrian: observed only (no cmd_vel_topic below); in the
+                        # rig and in simulation walks next to the crossing and stands there
+    start: [1.9, 3.0, -2.1]
+    goal: [-1.3, -2.5]
+    scripted: {waypoints: [[0.9, 1.2]], speed: 0.35}
+game:
+  solver: sqp-rti     # one QP per tick and candidate: a tick fits in dt = 0.1 s (issue 8)
+  rti_iterations: 2   # with 1, R1 waits behind the standing person until the time limit
+simulation:
+  time_limit: 40.0
+plant:
+  host: 192.168.131.1 # the machine running rosbridge_server (port 9090)
+  port: 9090
+  agents:
+    - {name: R1, vicon_topic: /vicon/jackal1/jackal1, cmd_vel_topic: /j100_0001/cmd_vel}
+    - {name: R2, vicon_topic: /vicon/jackal2/jackal2, cmd_vel_topic: /j100_0002/cmd_vel}
+    - {name: H, vicon_topic: /vicon/helmet/helmet}
+  safety:
+    pose_timeout: 0.2             # s without a VICON pose -> fault
+    max_pose_speed: 3.0           # m/s; a faster jump -> fault
+    max_linear_acceleration: 1.0  # m/s^2
+    max_angular_acceleration: 2.0 # rad/s^2
+    watchdog_periods: 3           # control periods without a tick -> zeros
+  log: run.mcap                   # in the run's output directory

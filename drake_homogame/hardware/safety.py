@@ -1,0 +1,73 @@
+"""Hardware safety logic (issue 7), plain numpy: fault codes, the command filter, pose checks.
+
+The fleet (``fleet.py``) applies it; each piece is a pure function or a small class so every
+behaviour is tested without a network.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+
+from ..config import LimitsConfig, SafetyConfig
+
+
+class Fault(enum.IntEnum):
+    """Status fault codes. All but ``STALLED`` latch until re-armed."""
+
+    NONE = 0
+    STALE_POSE = 1    # a VICON subject sent nothing for longer than safety.pose_timeout
+    LINK_LOST = 2     # the rosbridge WebSocket closed
+    POSE_JUMP = 3     # a pose moved faster than safety.max_pose_speed
+    INVALID_POSE = 4  # a pose with NaN / infinite / missing fields
+    STALLED = 5       # the Simulator stopped ticking (not latched: zeros while it lasts)
+    SHUTDOWN = 6      # the run ended; zeros were sent
+
+
+class CommandFilter:
+    """One robot's command filter: non-finite -> zero, clamp to limits, rate limit per tick.
+
+    The rate limit bounds the change of v per tick by ``max_linear_acceleration * dt`` when
+    speeding up and ``max_linear_deceleration * dt`` when slowing down, and of omega by
+    ``max_angular_acceleration * dt``. ``stop()`` records that zero was sent (a fault, the
+    watchdog), so motion restarts from rest.
+    """
+
+    def __init__(self, limits: LimitsConfig, safety: SafetyConfig, dt: float):
+        self.lower = np.array([limits.v_min, limits.omega_min])
+        self.upper = np.array([limits.v_max, limits.omega_max])
+        self.dv_up = safety.max_linear_acceleration * dt
+        self.dv_down = safety.max_linear_deceleration * dt
+        self.dw = safety.max_angular_acceleration * dt
+        self.previous = np.zeros(2)
+
+    def __call__(self, command) -> np.ndarray:
+        u = np.asarray(command, dtype=float).reshape(2)
+        if not np.all(np.isfinite(u)):
+            u = np.zeros(2)
+        u = np.clip(u, self.lower, self.upper)
+        v0, w0 = self.previous
+        speeding_up = abs(u[0]) > abs(v0) and u[0] * v0 >= 0.0
+        dv = self.dv_up if speeding_up else self.dv_down
+        v = float(np.clip(u[0], v0 - dv, v0 + dv))
+        w = float(np.clip(u[1], w0 - self.dw, w0 + self.dw))
+        self.previous = np.array([v, w])
+        return self.previous.copy()
+
+    def stop(self) -> None:
+        self.previous = np.zeros(2)
+
+
+def pose_fault(pose: np.ndarray, previous: np.ndarray | None, elapsed: float,
+               safety: SafetyConfig) -> Fault:
+    """The fault a newly received pose raises: INVALID_POSE if not finite, POSE_JUMP if it is
+    farther from the previous pose than ``max_pose_speed * elapsed + pose_jump_margin``."""
+    if not np.all(np.isfinite(pose)):
+        return Fault.INVALID_POSE
+    if previous is not None:
+        jump = math.hypot(pose[0] - previous[0], pose[1] - previous[1])
+        if jump > safety.max_pose_speed * max(elapsed, 0.0) + safety.pose_jump_margin:
+            return Fault.POSE_JUMP
+    return Fault.NONE

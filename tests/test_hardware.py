@@ -1,0 +1,304 @@
+"""Jackal hardware interface (issue 7), offline: the real rosbridge protocol over a real
+WebSocket to FakeJackalLab, which simulates the robots and the VICON."""
+
+import _thread
+import math
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from drake_homogame.config import LimitsConfig, SafetyConfig, ScenarioError, load_scenario, load_scenario_text
+from drake_homogame.diagram import EXPORTED_OUTPUTS, build_diagram, run_on_jackals
+from drake_homogame.game.baseline import BaselineGame
+from drake_homogame.hardware.fleet import FleetError, JackalFleet
+from drake_homogame.hardware.messages import pose_from_transform, transform_message, yaw_from_quaternion
+from drake_homogame.hardware.rig import FakeJackalLab
+from drake_homogame.hardware.safety import CommandFilter, Fault, pose_fault
+from drake_homogame.mcap_log import read_mcap
+from drake_homogame.metrics import compute_metrics
+from drake_homogame.systems import PotentialGameMpc
+from drake_homogame.systems.jackal import JackalInterface
+
+LAB = Path(__file__).resolve().parent.parent / "diagrams" / "jackal_lab.yaml"
+R1_CMD, R2_CMD = "/j100_0001/cmd_vel", "/j100_0002/cmd_vel"
+
+
+@pytest.fixture
+def lab():
+    """The lab scenario pointed at a FakeJackalLab on a free local port."""
+    scenario = load_scenario(LAB)
+    rig = FakeJackalLab.from_scenario(scenario)
+    scenario.plant.host, scenario.plant.port = "127.0.0.1", rig.start()
+    scenario.plant.reconnect_delay = 0.2
+    yield scenario, rig
+    rig.stop()
+
+
+def wait_for(condition, timeout=5.0):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline, "timed out"
+        time.sleep(0.01)
+
+
+class Ticker:
+    """Stands in for the Simulator's publish events: R1 asks for ``command`` every dt."""
+
+    def __init__(self, fleet, command=(0.4, 0.0)):
+        self.fleet, self.command = fleet, command
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        while not self._stop.wait(self.fleet.dt):
+            self.fleet.send_command("R1", self.command)
+            self.fleet.send_command("R2", self.command)
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+
+
+# ---------------------------------------------------------------- messages, safety logic
+def test_quaternion_to_yaw_round_trip():
+    for yaw in (-3.0, -1.2, 0.0, 0.7, 2.9):
+        pose = pose_from_transform(transform_message([1.0, -2.0, yaw], 12.5))
+        assert np.allclose(pose, [1.0, -2.0, yaw])
+    # a quarter turn about z: (x, y, z, w) = (0, 0, sin 45, cos 45)
+    assert yaw_from_quaternion(0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)) == pytest.approx(math.pi / 2)
+    assert np.all(np.isnan(pose_from_transform({"transform": {}})))
+
+
+def test_command_filter_clamps_rate_limits_and_zeroes_nan():
+    limits, safety = LimitsConfig(), SafetyConfig(max_linear_acceleration=1.0, max_angular_acceleration=2.0)
+    f = CommandFilter(limits, safety, dt=0.1)
+    assert np.allclose(f([float("nan"), 0.3]), [0.0, 0.0])
+    assert np.allclose(f([5.0, 9.0]), [0.1, 0.2])           # rate limited from rest
+    for _ in range(20):
+        u = f([5.0, 9.0])
+    assert np.allclose(u, [limits.v_max, limits.omega_max])   # then clamped to the limits
+    assert np.allclose(f([0.0, 0.0]), [limits.v_max - 0.2, limits.omega_max - 0.2])  # braking 2 m/s^2
+    assert np.allclose(f([float("inf"), 0.0]), [limits.v_max - 0.4, limits.omega_max - 0.4])
+
+
+def test_pose_fault_flags_nan_and_impossible_jumps():
+    s = SafetyConfig(max_pose_speed=3.0, pose_jump_margin=0.1)
+    here = np.array([0.0, 0.0, 0.0])
+    assert pose_fault(np.array([0.3, 0.0, 0.0]), here, 0.1, s) == Fault.NONE
+    assert pose_fault(np.array([0.5, 0.0, 0.0]), here, 0.1, s) == Fault.POSE_JUMP
+    assert pose_fault(np.array([np.nan, 0.0, 0.0]), here, 0.1, s) == Fault.INVALID_POSE
+
+
+def test_plant_section_errors_name_the_field():
+    base = LAB.read_text()
+    with pytest.raises(ScenarioError, match=r"plant.agents: no entry for agent 'H'"):
+        load_scenario_text(base.replace("    - {name: H, vicon_topic: /vicon/helmet/helmet}\n", ""))
+    with pytest.raises(ScenarioError, match=r"plant.agents\[0\].vicon_topic: .*'vicon/jackal1'"):
+        load_scenario_text(base.replace("vicon_topic: /vicon/jackal1/jackal1", "vicon_topic: vicon/jackal1"))
+    with pytest.raises(ScenarioError, match=r"plant.port: must be 1..65535, got 0"):
+        load_scenario_text(base.replace("  port: 9090", "  port: 0"))
+
+
+def test_no_server_is_a_one_line_fleet_error():
+    scenario = load_scenario(LAB)
+    scenario.plant.host, scenario.plant.port, scenario.plant.connect_timeout = "127.0.0.1", 1, 1.0
+    with pytest.raises(FleetError, match=r"no rosbridge server at ws://127.0.0.1:1"):
+        JackalFleet(scenario).connect()
+
+
+# ---------------------------------------------------------------- the diagram
+def test_simulated_and_hardware_diagrams_export_the_same_ports():
+    scenario = load_scenario(LAB)
+    hardware = build_diagram(scenario, fleet=JackalFleet(scenario))  # not connected: built only
+    scenario.plant = None
+    sim = build_diagram(scenario)
+
+    def exported(d):
+        return [(d.get_output_port(i).get_name(), d.get_output_port(i).size())
+                for i in range(d.num_output_ports())]
+
+    assert exported(sim.diagram) == exported(hardware.diagram)
+    assert [name for name, _ in exported(sim.diagram)] == list(EXPORTED_OUTPUTS)
+    for s_robot, h_robot in zip(sim.robots, hardware.robots):
+        assert isinstance(h_robot, JackalInterface) and s_robot.get_name() == h_robot.get_name()
+        for ports in ("input", "output"):
+            def names(r):
+                n = getattr(r, f"num_{ports}_ports")()
+                return [(getattr(r, f"get_{ports}_port")(i).get_name(),
+                         getattr(r, f"get_{ports}_port")(i).size()) for i in range(n)]
+            assert names(s_robot) == names(h_robot)
+
+
+def test_homotopy_game_drives_two_jackals_over_rosbridge_around_an_observed_person(lab, tmp_path):
+    scenario, rig = lab
+    result = run_on_jackals(scenario, tmp_path / "run.mcap")
+    metrics = compute_metrics(result)
+    assert result.termination == "goals reached"
+    reached = {a["name"]: a["reached"] for a in metrics["agents"]}
+    assert reached["R1"] and reached["R2"]
+    assert metrics["collisions"] == 0 and metrics["success"]
+    for name in ("R1", "R2"):  # the robots really are at their goals, in the lab's physics
+        goal = next(a.goal for a in scenario.agents if a.name == name)
+        assert np.hypot(*(rig.pose(name)[:2] - goal)) < 0.3
+    # the person was observed and played, but never commanded
+    assert {r.topic for r in rig.received} == {R1_CMD, R2_CMD}
+    assert rig.pose("H")[:2] == pytest.approx([0.9, 1.2], abs=0.15)
+    log = read_mcap(tmp_path / "run.mcap")
+    assert {"/R1/vicon", "/H/vicon", "/R1/cmd_vel", "/game/homotopy", "/faults"} <= set(log)
+    assert any(m["classes"]["R1"]["H"] in ("CW", "CCW", "S") for m in log["/game/homotopy"])
+    assert log["/faults"][-1]["name"] == "SHUTDOWN"
+    assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
+
+
+# ---------------------------------------------------------------- faults
+def test_silent_vicon_subject_zeroes_commands_within_0_3_s_and_latches(lab):
+    scenario, rig = lab
+    with JackalFleet(scenario) as fleet, Ticker(fleet):
+        fleet.connect()
+        fleet.start()
+        wait_for(lambda: rig.commands(R1_CMD) and rig.commands(R1_CMD)[-1].v > 0.05)
+        silenced = time.time()
+        rig.silence("H")
+        time.sleep(0.6)
+        after = rig.commands(R1_CMD, since=silenced)
+        first_zero = next(r.wall_time for r in after if r.v == 0.0 and r.omega == 0.0)
+        assert first_zero - silenced <= 0.3
+        assert all(r.v == 0.0 for r in after if r.wall_time >= first_zero)
+        assert fleet.fault == Fault.STALE_POSE and fleet.status("R1")[2] == 0.0
+        assert fleet.rearm()[0] is False                   # still silent: refused
+        rig.silence("H", False)
+        time.sleep(0.1)
+        assert fleet.fault == Fault.STALE_POSE             # latched until re-armed
+        assert fleet.rearm()[0] is True
+        resumed = time.time()
+        time.sleep(0.4)
+        assert any(r.v > 0.0 for r in rig.commands(R1_CMD, since=resumed))
+
+
+def test_server_restart_sends_no_stale_commands_after_reconnect(lab):
+    scenario, rig = lab
+    with JackalFleet(scenario) as fleet, Ticker(fleet):
+        fleet.connect()
+        fleet.start()
+        wait_for(lambda: rig.connections_made == 1 and len(rig.commands(R1_CMD)) > 5)
+        rig.restart(downtime=0.5)
+        back = time.time()
+        wait_for(lambda: rig.connections_made == 2 and fleet.link_up, timeout=10.0)
+        time.sleep(1.5)  # roslibpy re-subscribes 1 s after reconnecting
+        after = rig.commands(R1_CMD, since=back)
+        assert after, "commands resume after the reconnect"
+        assert all(r.v == 0.0 and r.omega == 0.0 for r in after)   # zeros only: latched
+        assert fleet.fault == Fault.LINK_LOST and fleet.counters["withheld_disconnected"] > 0
+        wait_for(lambda: fleet.status("H")[0] < 0.1)
+        assert fleet.rearm()[0]
+        rearmed = time.time()
+        time.sleep(0.4)
+        assert any(r.v > 0.0 for r in rig.commands(R1_CMD, since=rearmed))
+
+
+@pytest.mark.parametrize("pose, fault", [([np.nan, 0.0, 0.0], Fault.INVALID_POSE),
+                                         ([3.0, 3.0, 0.0], Fault.POSE_JUMP)])
+def test_nan_or_jumping_pose_latches_a_fault(lab, pose, fault):
+    scenario, rig = lab
+    with JackalFleet(scenario) as fleet, Ticker(fleet):
+        fleet.connect()
+        fleet.start()
+        time.sleep(0.3)
+        injected = time.time()
+        rig.inject_pose("R2", pose)
+        wait_for(lambda: fleet.fault == fault, timeout=1.0)
+        time.sleep(0.3)
+        after = rig.commands(R2_CMD, since=injected)
+        assert after and after[-1].v == 0.0 and fleet.status("R2")[3] == float(fault)
+        assert np.all(np.isfinite(fleet.pose("R2")))
+
+
+def test_watchdog_sends_zeros_when_the_simulator_stalls(lab):
+    scenario, rig = lab
+    with JackalFleet(scenario) as fleet:
+        fleet.connect()
+        builder = DiagramBuilder()
+        for name in ("R1", "R2", "H"):
+            robot = builder.AddNamedSystem(name, JackalInterface(fleet, name, scenario.control.dt))
+            source = builder.AddSystem(ConstantVectorSource([0.4, 0.0]))
+            builder.Connect(source.get_output_port(), robot.GetInputPort("command"))
+        simulator = Simulator(builder.Build())
+        simulator.set_target_realtime_rate(1.0)
+        fleet.start()
+        simulator.AdvanceTo(1.0)
+        stalled = time.time()
+        assert rig.commands(R1_CMD)[-1].v > 0.0
+        time.sleep(0.8)   # the Simulator does not advance
+        zeros = [r for r in rig.commands(R1_CMD, since=stalled) if r.v == 0.0]
+        assert zeros and zeros[0].wall_time - stalled <= (fleet.safety.watchdog_periods + 2) * fleet.dt
+        assert fleet.status("R1")[3] == float(Fault.STALLED) and fleet.fault == Fault.NONE
+        resumed = time.time()
+        simulator.AdvanceTo(1.5)   # ticks again: not latched, motion resumes
+        wait_for(lambda: any(r.v > 0.0 for r in rig.commands(R1_CMD, since=resumed)), timeout=1.0)
+        assert fleet.status("R1")[3] == 0.0
+
+
+def test_ctrl_c_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
+    scenario, rig = lab
+    done = threading.Event()
+
+    def press_ctrl_c():  # once the robots have had 2 s of commands, as an operator would
+        while not done.is_set():
+            if len(rig.commands(R1_CMD)) >= 20:
+                _thread.interrupt_main()
+                return
+            time.sleep(0.01)
+
+    threading.Thread(target=press_ctrl_c, daemon=True).start()
+    try:
+        result = run_on_jackals(scenario, tmp_path / "run.mcap")
+    finally:
+        done.set()
+    assert result.termination == "interrupted" and 1.5 < result.sim_time < 4.0
+    assert max(r.v for r in rig.commands(R1_CMD)) > 0.0
+    assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
+    log = read_mcap(tmp_path / "run.mcap")
+    assert len(log["/R1/pose"]) >= 15 and log["/faults"][-1]["name"] == "SHUTDOWN"
+
+
+class ExplodingGame(BaselineGame):
+    """The baseline game, until its 10th tick raises."""
+
+    ticks = 0
+
+    def step(self, *args):
+        self.ticks += 1
+        if self.ticks == 10:
+            raise RuntimeError("solver blew up")
+        return super().step(*args)
+
+
+def test_exception_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
+    scenario, rig = lab
+    scenario.controller = "baseline"
+    controller = PotentialGameMpc(ExplodingGame(scenario), scenario.control.dt)
+    with pytest.raises(RuntimeError, match="solver blew up"):
+        run_on_jackals(scenario, tmp_path / "run.mcap", controller=controller)
+    assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
+    log = read_mcap(tmp_path / "run.mcap")
+    assert log["/R1/pose"] and log["/faults"][-1]["name"] == "SHUTDOWN"
+
+
+def test_cli_reports_a_missing_server_and_a_bad_plant_option_in_one_line(capsys):
+    from drake_homogame.cli import main
+
+    assert main(["run", str(LAB), "--plant", "127.0.0.1:1"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("homogame: error: plant: no rosbridge server at ws://127.0.0.1:1") and "\n" not in err
+    assert main(["run", str(LAB), "--plant", "nowhere"]) == 2
+    assert "--plant: expected HOST:PORT, got 'nowhere'" in capsys.readouterr().err
