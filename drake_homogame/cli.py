@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -118,11 +119,20 @@ def cmd_rig(args) -> int:
     lab = FakeJackalLab.from_scenario(scenario, port=args.port if args.port is not None
                                       else scenario.plant.port)
     lab.host = args.host
-    with lab:
+    try:
+        lab.start()
+    except OSError as exc:
+        print(f"homogame: error: rig: cannot listen on {args.host}:{lab.port}: "
+              f"{exc.strerror or exc}", file=sys.stderr)
+        return 1
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
+    try:
         print(f"rosbridge test lab on ws://{lab.host}:{lab.port} with "
               f"{', '.join(scenario.agent_names)}; Ctrl-C stops", flush=True)
         while True:
             time.sleep(1.0)
+    finally:
+        lab.stop()
 
 
 def cmd_compare(args) -> int:
@@ -148,7 +158,11 @@ def cmd_diagram(args) -> int:
     from .diagram import build_diagram
 
     scenario = _load(args)
-    text = build_diagram(scenario).diagram.GetGraphvizString()
+    fleet = None
+    if scenario.plant is not None:  # the hardware diagram, built without connecting
+        from .hardware.fleet import JackalFleet
+        fleet = JackalFleet(scenario)
+    text = build_diagram(scenario, fleet=fleet).diagram.GetGraphvizString()
     if args.out:
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(text)

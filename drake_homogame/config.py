@@ -211,7 +211,9 @@ class SafetyConfig:
     the previous one (plus ``pose_jump_margin`` for VICON noise), a NaN pose or a lost link
     latch a fault: zero commands at once and no motion until re-armed. ``watchdog_periods``
     control periods without a Simulator tick send zeros (not latched: motion resumes with
-    the ticks). Commands are clamped to the limits and rate-limited per tick.
+    the ticks). Commands are clamped to the limits and rate-limited per tick. A robot with
+    another agent ahead of it closer than ``stop_distance`` (centre to centre; a collision is
+    2 x robot_radius = 0.7 m) gets v = 0 at once, whatever the controller asks (it may turn).
     """
 
     pose_timeout: float = 0.2
@@ -222,6 +224,7 @@ class SafetyConfig:
     max_angular_acceleration: float = 2.0
     watchdog_periods: int = 3
     watchdog_rate: float = 50.0
+    stop_distance: float = 0.9
 
 
 @dc.dataclass

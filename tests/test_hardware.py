@@ -19,7 +19,7 @@ from drake_homogame.game.baseline import BaselineGame
 from drake_homogame.hardware.fleet import FleetError, JackalFleet
 from drake_homogame.hardware.messages import pose_from_transform, transform_message, yaw_from_quaternion
 from drake_homogame.hardware.rig import FakeJackalLab
-from drake_homogame.hardware.safety import CommandFilter, Fault, pose_fault
+from drake_homogame.hardware.safety import CommandFilter, Fault, blocks_forward_motion, pose_fault
 from drake_homogame.mcap_log import read_mcap
 from drake_homogame.metrics import compute_metrics
 from drake_homogame.systems import PotentialGameMpc
@@ -97,6 +97,29 @@ def test_pose_fault_flags_nan_and_impossible_jumps():
     assert pose_fault(np.array([0.3, 0.0, 0.0]), here, 0.1, s) == Fault.NONE
     assert pose_fault(np.array([0.5, 0.0, 0.0]), here, 0.1, s) == Fault.POSE_JUMP
     assert pose_fault(np.array([np.nan, 0.0, 0.0]), here, 0.1, s) == Fault.INVALID_POSE
+
+
+def test_proximity_stop_only_blocks_driving_towards_a_near_agent():
+    robot = np.array([0.0, 0.0, 0.0])  # facing +x
+    assert blocks_forward_motion(robot, np.array([[0.8, 0.2, 0.0]]), 0.9)
+    assert not blocks_forward_motion(robot, np.array([[-0.5, 0.0, 0.0]]), 0.9)  # behind
+    assert not blocks_forward_motion(robot, np.array([[1.2, 0.0, 0.0]]), 0.9)   # far enough
+    assert not blocks_forward_motion(robot, np.zeros((0, 3)), 0.9)
+
+
+def test_robot_facing_a_person_closer_than_stop_distance_gets_no_forward_speed(lab):
+    scenario, rig = lab
+    rig.inject_pose("R1", [0.1, 1.2, 0.0])   # 0.8 m from the standing person, facing them
+    rig.inject_pose("H", [0.9, 1.2, 3.0])
+    rig.bodies["H"].script = None
+    with JackalFleet(scenario) as fleet, Ticker(fleet, command=(0.5, 0.3)):
+        fleet.connect()
+        fleet.start()
+        time.sleep(0.5)
+        sent = rig.commands(R1_CMD)
+        assert sent and all(r.v == 0.0 for r in sent) and sent[-1].omega > 0.0  # may turn
+        assert fleet.counters["proximity_stops"] > 0 and fleet.fault == Fault.NONE
+        assert any(r.v > 0.0 for r in rig.commands(R2_CMD))                   # R2 is clear
 
 
 def test_plant_section_errors_name_the_field():

@@ -29,7 +29,7 @@ import numpy as np
 
 from ..config import Scenario
 from .messages import pose_from_transform, twist_message
-from .safety import CommandFilter, Fault, pose_fault
+from .safety import CommandFilter, Fault, blocks_forward_motion, pose_fault
 
 STATUS_FIELDS = ("pose_age", "link_up", "healthy", "fault")  # the interface's status output
 SHUTDOWN_ZEROS = 3           # zero commands sent at shutdown, SHUTDOWN_SPACING s apart
@@ -88,7 +88,7 @@ class JackalFleet:
         self._last_tick = time.monotonic()
         self._last_stall_zero = -np.inf
         self.counters = {"sent": 0, "withheld_disconnected": 0, "dropped_stale": 0,
-                         "faults": 0, "stall_zeros": 0}
+                         "faults": 0, "stall_zeros": 0, "proximity_stops": 0}
 
     # ------------------------------------------------------------------ connection
     @property
@@ -196,9 +196,9 @@ class JackalFleet:
         self._last_tick = time.monotonic()
 
     def send_command(self, name: str, command) -> Optional[np.ndarray]:
-        """Filter (``CommandFilter``) and publish robot ``name``'s command; zero while a fault
-        is latched or the fleet is not running. Returns what was sent (None: observed agent or
-        link down)."""
+        """Filter (``CommandFilter``, then the proximity stop ``blocks_forward_motion``) and
+        publish robot ``name``'s command; zero while a fault is latched or the fleet is not
+        running. Returns what was sent (None: observed agent or link down)."""
         self.tick()
         with self._lock:
             a = self.agents[name]
@@ -206,6 +206,11 @@ class JackalFleet:
                 return None
             if self.running and self.fault == Fault.NONE:
                 u = a.filter(command)
+                others = [b.pose for b in self.agents.values() if b is not a and b.pose is not None]
+                if u[0] != 0.0 and blocks_forward_motion(a.pose, np.array(others).reshape(-1, 3),
+                                                         self.safety.stop_distance):
+                    u[0] = a.filter.previous[0] = 0.0  # proximity stop: no rate limit on it
+                    self.counters["proximity_stops"] += 1
             else:
                 a.filter.stop()
                 u = np.zeros(2)

@@ -6,7 +6,8 @@ integrates every robot with the unicycle model (``dynamics.unicycle_step``) at
 ``physics_rate`` and streams ``geometry_msgs/TransformStamped`` on each VICON topic a client
 has ``subscribe``d to, at ``pose_rate``, as vicon_bridge does. Like a Jackal, a robot stops
 ``command_timeout`` s after its last command. An observed-only agent (no ``cmd_vel``) walks
-its scenario script, or stands.
+its scenario script from the moment the first command arrives (so a rehearsal started long
+after the rig sees the scenario from its start), or stands.
 
 Fault injection for tests and rehearsals: ``silence`` (an occluded subject: nothing is
 published), ``inject_pose`` (the next message of a subject carries that pose: NaN, a jump),
@@ -81,6 +82,7 @@ class FakeJackalLab:
         self.received: list[ReceivedCommand] = []
         self.advertised: dict[str, str] = {}
         self.connections_made = 0
+        self.first_command: Optional[float] = None  # time.monotonic() of the first cmd_vel
         self._lock = threading.Lock()
         self._connections: list[_Connection] = []
         self._server = None
@@ -206,6 +208,8 @@ class FakeJackalLab:
             now = time.time()
             u = command_from_twist(msg.get("msg", {}))
             with self._lock:
+                if self.first_command is None:
+                    self.first_command = time.monotonic()
                 self.received.append(ReceivedCommand(now, topic, float(u[0]), float(u[1])))
                 for body in self.bodies.values():
                     if body.cmd_vel_topic and body.cmd_vel_topic == topic:
@@ -226,7 +230,7 @@ class FakeJackalLab:
                     if b.cmd_vel_topic:
                         fresh = now - b.command_time <= self.command_timeout
                         u = np.clip(b.command, lo, hi) if fresh else np.zeros(2)
-                    elif b.script is not None:
+                    elif b.script is not None and self.first_command is not None:
                         u, b.waypoint = scripted_command(b.pose, np.asarray(b.script.waypoints, float),
                                                          b.waypoint, b.script.speed, self.script_limits)
                     else:

@@ -71,3 +71,14 @@ def pose_fault(pose: np.ndarray, previous: np.ndarray | None, elapsed: float,
         if jump > safety.max_pose_speed * max(elapsed, 0.0) + safety.pose_jump_margin:
             return Fault.POSE_JUMP
     return Fault.NONE
+
+
+def blocks_forward_motion(pose: np.ndarray, others: np.ndarray, stop_distance: float) -> bool:
+    """True when another agent is closer than ``stop_distance`` (centre to centre) and ahead
+    of the robot (in its forward half-plane), so driving forward would close in on it."""
+    if len(others) == 0:
+        return False
+    delta = np.asarray(others, dtype=float)[:, :2] - pose[:2]
+    ahead = delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0
+    near = np.hypot(delta[:, 0], delta[:, 1]) < stop_distance
+    return bool(np.any(ahead & near))
