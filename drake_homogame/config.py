@@ -20,6 +20,7 @@ from pydrake.common.yaml import yaml_load_typed
 
 CONTROLLERS = ("homotopy", "baseline", "nh-orca")
 SOLVERS = ("snopt", "ipopt", "sqp-rti")
+RTI_QP_SOLVERS = ("piqp", "osqp")
 
 
 class ScenarioError(ValueError):
@@ -91,8 +92,9 @@ class GameConfig:
     fail most ticks on the default crossing, so both games keep 1e-3.
 
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
-    QP iterations per tick, the L1 slack penalty, OSQP's tolerance and iteration cap, and the
-    largest nonlinear constraint violation a step may leave.
+    QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
+    the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
+    or ``osqp``).
     """
 
     solver: str = "snopt"
@@ -108,6 +110,7 @@ class GameConfig:
     rti_qp_tolerance: float = 1e-4
     rti_qp_max_iter: int = 4000
     rti_violation_tolerance: float = 0.05
+    rti_qp_solver: str = "piqp"
 
 
 @dc.dataclass
@@ -405,6 +408,9 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         if value < 0:
             raise ScenarioError(f"weights.{field.name}: must be non-negative, got {value}")
     game = scenario.game
+    if game.rti_qp_solver not in RTI_QP_SOLVERS:
+        raise ScenarioError(f"game.rti_qp_solver: unknown QP solver {game.rti_qp_solver!r} "
+                            f"(choose from {', '.join(RTI_QP_SOLVERS)})")
     if game.solver not in SOLVERS:
         raise ScenarioError(f"game.solver: unknown solver {game.solver!r} (choose from {', '.join(SOLVERS)})")
     for field in ("min_distance", "major_iterations_limit", "iterations_limit",

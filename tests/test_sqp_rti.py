@@ -18,7 +18,9 @@ def _iterate(rti, x0, refs, guess, n):
     return sol
 
 
-def test_iterated_rti_converges_to_the_snopt_solution(crossing):
+@pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
+def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
+    crossing.game.rti_qp_solver = qp_solver
     game = BaselineGame(crossing)           # SNOPT
     x0 = np.array([a.start for a in crossing.agents])
     goals = np.array([a.goal for a in crossing.agents])
@@ -39,7 +41,9 @@ def test_iterated_rti_converges_to_the_snopt_solution(crossing):
     assert np.max(rti.last_slack) <= crossing.game.rti_qp_tolerance  # zero, to QP accuracy
 
 
-def test_slack_is_used_only_when_the_problem_is_infeasible(crossing):
+@pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
+def test_slack_is_used_only_when_the_problem_is_infeasible(crossing, qp_solver):
+    crossing.game.rti_qp_solver = qp_solver
     rti = SqpRtiOcp(2, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
     T = crossing.control.horizon
     # Feasible: two robots side by side, both going the same way.

@@ -5,13 +5,18 @@ class) the potential-game OCP becomes a QP: the quadratic cost as is, the unicyc
 (``dynamics.unicycle_step_with_jacobians``) and the coupling constraints (``ocp``'s distance or
 homotopy constraint, same functions) linearized, each coupling row with an L1-penalized slack
 so that no linearization is ever infeasible. The QP's sparsity never changes, so it is set up
-once with the ``osqp`` package and only its values are updated each solve, warm-started in the
-primal (the linearization point) and the dual (the previous solve). After the step the
-nonlinear coupling violation is checked: a step that leaves the true constraints violated by
-more than ``game.rti_violation_tolerance`` counts as a failed solve.
+once and only its values are updated each solve. After the step the nonlinear coupling
+violation is checked: a step that leaves the true constraints violated by more than
+``game.rti_violation_tolerance`` counts as a failed solve.
 
-Why osqp directly: DESIGN.md section 7 measured 2.1 / 5.5 ms per QP at N = 3 / 6 with its
-warm starts, against 5.5 / 22.5 ms for pydrake's Clarabel; pydrake's OSQP ignores warm starts.
+QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
+(``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
+given the equalities, the coupling rows and the variable bounds separately; about 22
+iterations whatever the conditioning, 20-25 ms per QP at N = 6. ``osqp`` (ADMM), warm-started
+in the primal (the linearization point) and the dual (the previous solve): fast on the
+distance-coupled baseline (DESIGN.md section 7: 2.1 / 5.5 ms at N = 3 / 6), but on the
+homotopy game's slack-penalized hyperplane rows it needs 800-1900 iterations (18 ms at N = 3,
+120-170 ms at N = 6).
 """
 
 from __future__ import annotations
@@ -130,12 +135,71 @@ class SqpRtiOcp:
         self._slack_sign = 1.0 if coupling == "distance" else -1.0
         self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
         self._full_margin = game.min_distance if coupling == "distance" else beta_r
-        self._solver = osqp.OSQP()
-        self._solver.setup(self._P, self._q, self._A, self._l, self._u, verbose=False,
-                           eps_abs=game.rti_qp_tolerance, eps_rel=game.rti_qp_tolerance,
-                           max_iter=game.rti_qp_max_iter, polishing=False, warm_starting=True)
+        self.qp_solver = game.rti_qp_solver
+        if self.qp_solver == "osqp":
+            self._solver = osqp.OSQP()
+            self._solver.setup(self._P, self._q, self._A, self._l, self._u, verbose=False,
+                               eps_abs=game.rti_qp_tolerance, eps_rel=game.rti_qp_tolerance,
+                               max_iter=game.rti_qp_max_iter, polishing=False, warm_starting=True)
+        else:
+            self._setup_piqp(np.array(rows), np.array(cols))
         self._y = None
         self.last_slack = np.zeros(self.nz - self.nx)
+
+    def _setup_piqp(self, rows: np.ndarray, cols: np.ndarray) -> None:
+        """PIQP's form: A z = b (initial state, dynamics), h_l <= G z <= h_u (coupling rows),
+        x_l <= z <= x_u (controls; slacks >= 0), from the same COO entries as ``_A``."""
+        import piqp
+
+        ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
+
+        def block(mask, offset, m):
+            order = sparse.csc_matrix((np.arange(1, mask.sum() + 1, dtype=float),
+                                       (rows[mask] - offset, cols[mask])), shape=(m, self.nz))
+            entries = np.flatnonzero(mask)[(order.data - 1).astype(int)]
+            mat = sparse.csc_matrix((self._vals[entries], order.indices, order.indptr), shape=(m, self.nz))
+            return mat, entries
+
+        self._eq, self._eq_entries = block(rows < ru, 0, ru)
+        self._G, self._G_entries = block((rows >= rp) & (rows < rs), rp, rs - rp)
+        x_l, x_u = np.full(self.nz, -np.inf), np.full(self.nz, np.inf)
+        for i in range(self.num_agents):
+            U = self._u_base[i] + np.arange(2 * self.horizon)
+            x_l[U], x_u[U] = self._l[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)], \
+                self._u[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)]
+        x_l[self.nx:] = 0.0
+        self._solver = piqp.SparseSolver()
+        st = self._solver.settings
+        st.verbose = False
+        st.eps_abs = st.eps_rel = self.game.rti_qp_tolerance
+        st.max_iter = self.game.rti_qp_max_iter
+        st.kkt_solver = piqp.KKTSolver.sparse_ldlt_eq_cond
+        self._solver.setup(self._P, self._q, self._eq, self._l[:ru], self._G,
+                           self._l[rp:rs], self._u[rp:rs], x_l, x_u)
+        self._piqp_solved = piqp.PIQP_SOLVED
+
+    def _solve_qp(self, q: np.ndarray, z0: np.ndarray):
+        """Solve the QP with the current values; returns (status, z) — z None unless solved."""
+        l, u, vals = self._l, self._u, self._vals
+        if self.qp_solver == "osqp":
+            self._solver.update(q=q, l=l, u=u, Ax=vals[self._csc_from_coo])
+            if self._y is not None:
+                self._solver.warm_start(x=z0, y=self._y)
+            else:
+                self._solver.warm_start(x=z0)
+            res = self._solver.solve(raise_error=False)
+            if res.info.status not in STATUS_SOLVED:
+                return res.info.status, None
+            self._y = res.y
+            return res.info.status, res.x
+        ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
+        self._eq.data[:] = vals[self._eq_entries]
+        self._G.data[:] = vals[self._G_entries]
+        self._solver.update(c=q, A=self._eq, b=l[:ru], G=self._G, h_l=l[rp:rs], h_u=u[rp:rs])
+        status = self._solver.solve()
+        if status != self._piqp_solved:
+            return str(status), None
+        return "solved", self._solver.result.x
 
     # --- layout helpers ---------------------------------------------------------------
     def _pack(self, X: np.ndarray, U: np.ndarray, slack=None) -> np.ndarray:
@@ -232,20 +296,12 @@ class SqpRtiOcp:
         for i in range(N):
             X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
             q[X[:, :2].reshape(-1)] = (-2.0 * self._wk * references[i]).reshape(-1)
-        self._solver.update(q=q, l=l, u=u, Ax=vals[self._csc_from_coo])
-        z0 = self._pack(Xb, Ub)
-        if self._y is not None:
-            self._solver.warm_start(x=z0, y=self._y)
-        else:
-            self._solver.warm_start(x=z0)
-        res = self._solver.solve(raise_error=False)
-        status = res.info.status
-        if status not in STATUS_SOLVED:
+        status, z = self._solve_qp(q, self._pack(Xb, Ub))
+        if z is None:
             return status, Xb, Ub, None
-        self._y = res.y
-        X, U = self._unpack(res.x)
+        X, U = self._unpack(z)
         U = np.clip(U, [self.limits.v_min, self.limits.omega_min], [self.limits.v_max, self.limits.omega_max])
-        return status, X, U, res.x[self.nx:]
+        return status, X, U, z[self.nx:]
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
         return guess_from_references(x_init, references, self.dt, self.limits)
