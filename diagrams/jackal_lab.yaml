@@ -16,7 +16,6 @@ agents:                 # the robots of irrational_crossing.yaml (paper Fig. 4b)
     scripted: {waypoints: [[0.9, 1.2]], speed: 0.35}
 game:
   solver: sqp-rti     # one QP per tick and candidate: a tick fits in dt = 0.1 s (issue 8)
-  rti_iterations: 2   # with 1, R1 waits behind the standing person until the time limit
 simulation:
   time_limit: 40.0
 plant:

@@ -53,11 +53,17 @@ def _load(args):
         scenario = random_scenario(args.agents, args.seed)
         if getattr(args, "controller", None):
             scenario.controller = args.controller
-        return scenario
+        return _overridden(scenario, args)
     scenario = load_scenario(resolve_scenario(args.scenario))
     if getattr(args, "controller", None):
         scenario.controller = args.controller
-    return scenario
+    return _overridden(scenario, args)
+
+
+def _overridden(scenario, args):
+    """The scenario with the command line's ``--set SECTION.FIELD=VALUE`` applied."""
+    from .config import apply_overrides
+    return apply_overrides(scenario, getattr(args, "set", None) or [])
 
 
 def _run_and_save(scenario, out: Path, mcap: Path | None = None):
@@ -239,7 +245,12 @@ def cmd_benchmark(args) -> int:
     if any(n < 2 for n in args.agents):
         raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
     out = Path(args.out or f"out/benchmark_{args.which}")
-    common = dict(workers=args.workers, scheduler=args.scheduler, resume=args.resume)
+    common = dict(workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                  overrides=args.set or [])
+    if args.set:  # a bad assignment is reported once, here, not as a crash per run
+        from .config import Scenario, apply_overrides
+        from .scenarios import random_agents
+        apply_overrides(Scenario(agents=random_agents(3, 0)), args.set)
     if args.which in ("table1", "stress", "irrational") and args.solver:
         common["solver"] = args.solver
     if args.which == "table1":
@@ -281,6 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="simulate a scenario that has a plant section instead of driving the robots")
     run.add_argument("--plant", metavar="HOST:PORT",
                      help="the rosbridge server to drive (overrides plant.host and plant.port)")
+    run.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
+                     help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     run.set_defaults(func=cmd_run)
 
     rig = sub.add_parser("rig", help="serve an offline rosbridge lab that simulates the scenario's Jackals and VICON")
@@ -293,6 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("scenario", nargs="?", help=scenario_help)
     cmp_.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=["homotopy", "baseline"])
     cmp_.add_argument("--out", help="output folder (default: out/<scenario>_compare)")
+    cmp_.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
+                     help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     cmp_.set_defaults(func=cmd_compare)
 
     dia = sub.add_parser("diagram", help="write the Graphviz text of the scenario's Drake diagram")
@@ -325,6 +340,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="table1, stress, irrational: the games' solver (default: the scenario's, SNOPT)")
     bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
                     help="timing: the game solver modes to compare (default snopt sqp-rti)")
+    bm.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
+                     help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     bm.set_defaults(func=cmd_benchmark)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")

@@ -94,7 +94,9 @@ class GameConfig:
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
     the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
-    or ``osqp``).
+    or ``osqp``). Two QP iterations per tick, not one: on Table I one iteration timed out in
+    6 of 100 crossings (steps failing the nonlinear check tick after tick), two in 1 of 100,
+    as SNOPT.
     """
 
     solver: str = "snopt"
@@ -105,7 +107,7 @@ class GameConfig:
     major_feasibility_tolerance: float = 1e-3
     ipopt_max_iter: int = 500
     ipopt_tol: float = 1e-4
-    rti_iterations: int = 1
+    rti_iterations: int = 2
     rti_slack_penalty: float = 1e4
     rti_qp_tolerance: float = 1e-4
     rti_qp_max_iter: int = 4000
@@ -552,6 +554,37 @@ def load_scenario(path: str | Path) -> Scenario:
     except (OSError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"scenario: cannot read {str(path)!r}: {_one_line(exc)}") from None
     return load_scenario_text(text, source=str(path))
+
+
+def apply_overrides(scenario: Scenario, assignments) -> Scenario:
+    """Set ``section.field=value`` assignments (YAML values, e.g. ``game.rti_iterations=2``,
+    ``game.solver=sqp-rti``) on a copy of ``scenario`` and validate it. Raises ScenarioError."""
+    import copy
+
+    scenario = copy.deepcopy(scenario)
+    for text in assignments:
+        path, sep, raw = text.partition("=")
+        section, dot, field = path.strip().partition(".")
+        if not sep or not dot or not field or "." in field:
+            raise ScenarioError(f"--set: expected SECTION.FIELD=VALUE, got {text!r}")
+        hints = typing.get_type_hints(Scenario)
+        target = getattr(scenario, section, None) if section in hints else None
+        if target is None or not dc.is_dataclass(target):
+            known = ", ".join(k for k, t in hints.items() if dc.is_dataclass(_unwrap_optional(t)[0]))
+            raise ScenarioError(f"--set {path}: unknown section {section!r} (known: {known})")
+        try:
+            value = yaml.safe_load(raw)
+        except yaml.YAMLError:
+            raise ScenarioError(f"--set {path}: cannot parse the value {raw!r}") from None
+        field_type = typing.get_type_hints(type(target)).get(field)
+        if field_type is None:
+            raise ScenarioError(f"--set {path}: unknown field {field!r} "
+                                f"(known: {', '.join(f.name for f in dc.fields(target))})")
+        _check_schema(value, field_type, path)
+        if field_type is float and isinstance(value, int):
+            value = float(value)
+        setattr(target, field, value)
+    return validate_scenario(scenario)
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:

@@ -49,6 +49,9 @@ def _scenario_for(job: dict):
         scenario.game.solver = job["solver"]
     if job.get("time_limit"):
         scenario.simulation.time_limit = float(job["time_limit"])
+    if job.get("set"):
+        from .config import apply_overrides
+        scenario = apply_overrides(scenario, job["set"].split(";"))
     return scenario
 
 
@@ -76,6 +79,9 @@ def _run_prefilter_rank(job: dict) -> dict:
 
     s = Scenario()
     s.agents = random_agents(int(job["agents"]), int(job["seed"]))
+    if job.get("set"):
+        from .config import apply_overrides
+        s = apply_overrides(s, job["set"].split(";"))
     c = s.control
     positions, goals = planning_configuration(int(job["agents"]), int(job["seed"]))
     heading = np.arctan2(goals[:, 1] - positions[:, 1], goals[:, 0] - positions[:, 0])
@@ -149,11 +155,16 @@ def load_results(path: Path) -> dict:
 
 
 def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | None = None,
-            resume: bool = False, progress: bool = True, description: str = "jobs") -> list:
+            resume: bool = False, progress: bool = True, description: str = "jobs",
+            overrides=()) -> list:
     """Run the jobs not yet in ``results_path``; return all results in job order.
 
-    Ctrl-C stops the sweep; what finished is already on disk and is returned.
+    ``overrides`` (``section.field=value`` strings, ``config.apply_overrides``) apply to every
+    job's scenario and are part of its key. Ctrl-C stops the sweep; what finished is already
+    on disk and is returned.
     """
+    if overrides:
+        jobs = [dict(j, set=";".join(overrides)) for j in jobs]
     results_path = Path(results_path)
     results_path.parent.mkdir(parents=True, exist_ok=True)
     done = load_results(results_path) if resume else {}
@@ -366,10 +377,10 @@ def plot_table1(results: list, controllers, out: Path) -> list:
 
 def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
                workers: int = 1, scheduler=None, resume=False, time_limit=None, progress=True,
-               solver=None) -> dict:
+               solver=None, overrides=()) -> dict:
     out = Path(out)
     jobs = table1_jobs(trials, agents, controllers, time_limit, solver=solver)
-    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "table1")
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "table1", overrides)
     summary = table1_summary(results, controllers)
     md = table1_markdown(summary, trials, agents)
     (out / "table1.md").write_text(md)
@@ -386,12 +397,12 @@ def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "ba
 
 
 def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
-                   workers: int = 1, scheduler=None, resume=False, progress=True, solver=None) -> dict:
+                   workers: int = 1, scheduler=None, resume=False, progress=True, solver=None, overrides=()) -> dict:
     """The irrational case for every controller: a side-by-side figure and an outcome table."""
     out = Path(out)
     jobs = [{"kind": "run", "controller": c, "scenario": str(scenario_path), "agents": 0, "seed": 0,
              "keep_trajectory": True, **({"solver": solver} if solver else {})} for c in controllers]
-    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "irrational")
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "irrational", overrides)
     lines = ["| controller | success | collisions | min inter-agent dist [m] | solver failures | "
              "completion times [s] |", "|---|---|---|---|---|---|"]
     for r in results:
@@ -413,14 +424,14 @@ def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline"
 
 
 def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-               resume=False, time_limit=None, progress=True, solver=None) -> dict:
+               resume=False, time_limit=None, progress=True, solver=None, overrides=()) -> dict:
     """The homotopy controller on many seeded scenarios: crashes (must be 0), collisions,
     timeouts and solver fallbacks, with every failing seed listed."""
     out = Path(out)
     jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit,
              **({"solver": solver} if solver else {})}
             for n in agent_counts for t in range(trials)]
-    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "stress")
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "stress", overrides)
     report = {}
     for n in agent_counts:
         rs = [r for r in results if r["job"]["agents"] == n]
@@ -453,7 +464,7 @@ def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
 
 
 def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-               resume=False, time_limit=10.0, progress=True, solvers=("snopt", "sqp-rti")) -> dict:
+               resume=False, time_limit=10.0, progress=True, solvers=("snopt", "sqp-rti"), overrides=()) -> dict:
     """Table II: per-tick time of planner, prefilter, game and the whole tick, per solver mode.
 
     Each trial simulates ``time_limit`` seconds of a seeded scenario with the homotopy game;
@@ -463,7 +474,7 @@ def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
     jobs = [{"kind": "run", "controller": "homotopy", "solver": solver, "agents": n, "seed": t,
              "time_limit": time_limit, "keep_ticks": True}
             for solver in solvers for n in agent_counts for t in range(trials)]
-    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "timing")
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "timing", overrides)
     table = {}
     for solver in solvers:
         for n in agent_counts:
@@ -496,13 +507,13 @@ def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
 
 
 def run_prefilter_rank(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-                       resume=False, progress=True) -> dict:
+                       resume=False, progress=True, overrides=()) -> dict:
     """Experiment 1: prefilter off, the OCP solved open loop (T steps) for every joint
     combination; the rank, in the prefilter's order, of the lowest-cost one."""
     out = Path(out)
     jobs = [{"kind": "prefilter-rank", "controller": "homotopy", "agents": n, "seed": t}
             for n in agent_counts for t in range(trials)]
-    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "prefilter-rank")
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "prefilter-rank", overrides)
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
