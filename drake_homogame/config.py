@@ -94,9 +94,11 @@ class GameConfig:
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
     the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
-    or ``osqp``). Two QP iterations per tick, not one: on Table I one iteration timed out in
-    6 of 100 crossings (steps failing the nonlinear check tick after tick), two in 1 of 100,
-    as SNOPT.
+    or ``osqp``). Three QP iterations per tick and candidate: on Table I (100 crossings)
+    one iteration timed out in 6 (steps failing the nonlinear check tick after tick), two in
+    1 (as SNOPT) with completion +2.4 % against SNOPT, three in none, path -1.0 % and
+    completion +1.3 %. ``parallel_candidates`` worker processes solve the homotopy game's candidates
+    beside the calling process (``game/parallel.py``; 0: one after the other).
     """
 
     solver: str = "snopt"
@@ -107,12 +109,13 @@ class GameConfig:
     major_feasibility_tolerance: float = 1e-3
     ipopt_max_iter: int = 500
     ipopt_tol: float = 1e-4
-    rti_iterations: int = 2
+    rti_iterations: int = 3
     rti_slack_penalty: float = 1e4
     rti_qp_tolerance: float = 1e-4
     rti_qp_max_iter: int = 4000
     rti_violation_tolerance: float = 0.05
     rti_qp_solver: str = "piqp"
+    parallel_candidates: int = 0
 
 
 @dc.dataclass
@@ -410,6 +413,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         if value < 0:
             raise ScenarioError(f"weights.{field.name}: must be non-negative, got {value}")
     game = scenario.game
+    if game.parallel_candidates < 0:
+        raise ScenarioError(f"game.parallel_candidates: must be 0 or more, got {game.parallel_candidates}")
     if game.rti_qp_solver not in RTI_QP_SOLVERS:
         raise ScenarioError(f"game.rti_qp_solver: unknown QP solver {game.rti_qp_solver!r} "
                             f"(choose from {', '.join(RTI_QP_SOLVERS)})")

@@ -66,3 +66,31 @@ def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
     m = compute_metrics(simulate(crossing))
     assert m["success"] and m["collisions"] == 0
     assert m["min_inter_agent_distance"] >= 0.95
+
+
+def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(crossing):
+    from drake_homogame.game.homotopy_game import HomotopyGame
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import along_straight_lines
+
+    crossing.game.solver = "sqp-rti"
+    crossing.game.parallel_candidates = 1
+    game = HomotopyGame(crossing)
+    try:
+        assert game.solver.live_workers == 1
+        x = np.array([a.start for a in crossing.agents])
+        x[:, :2] = along_straight_lines(crossing.agents, 0.3)
+        c = crossing.control
+        plan = homotopy_plan(x[:, :2], np.array([a.goal for a in crossing.agents]),
+                             crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+        refs = [game.references(x, cand) for cand in plan.top]
+        tasks = [(x, r, *game.ocp.guess_from_references(x, r)) for r in refs]
+        assert len(tasks) >= 2
+        parallel = game.solver.solve_batch(tasks)
+        assert game.solver.live_workers == 1   # the worker did its share
+        for task, p in zip(tasks, parallel):
+            s = game.ocp.solve(*task)
+            assert p.success == s.success and p.cost == pytest.approx(s.cost, rel=1e-9)
+            np.testing.assert_allclose(p.states, s.states, atol=1e-9)
+    finally:
+        game.solver.close()

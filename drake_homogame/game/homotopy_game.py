@@ -17,10 +17,13 @@ Infeasible candidates are skipped; if all fail, the MPC falls back (``mpc.fallba
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..config import Scenario
 from ..references import time_indexed_reference
+from .parallel import CandidateSolver
 from .mpc import Packer, PlanMemory, fallback_tick, shifted_guess, success_tick
 from . import make_ocp
 
@@ -52,9 +55,10 @@ class HomotopyGame:
         T = self.horizon = scenario.control.horizon
         self.K = K = scenario.prefilter.top_k
         h = scenario.homotopy
-        self.ocp = make_ocp(N, scenario.control, scenario.limits, scenario.weights,
-                            scenario.game, coupling="homotopy",
-                            beta_r=h.beta_o * h.r_o, epsilon=h.epsilon)
+        ocp_args = (N, scenario.control, scenario.limits, scenario.weights, scenario.game,
+                    {"coupling": "homotopy", "beta_r": h.beta_o * h.r_o, "epsilon": h.epsilon})
+        self.ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
+        self.solver = CandidateSolver(self.ocp, ocp_args, scenario.game.parallel_candidates)
         C = N - 1  # codes per agent (scenarios have at least 2 agents)
         self._packer = Packer({
             **PlanMemory.shapes(N, T),
@@ -104,6 +108,19 @@ class HomotopyGame:
         statuses = np.zeros(K)
         solutions = [None] * K
         game_time = 0.0
+        batch = []  # candidates solved together: 1 + game.parallel_candidates at a time
+
+        def solve_batch():
+            nonlocal game_time
+            start = time.perf_counter()
+            for (k, _), sol in zip(batch, self.solver.solve_batch([t for _, t in batch])):
+                statuses[k] = sol.status
+                if sol.success:
+                    solutions[k] = sol
+                    costs[k] = sol.cost + penalties[k]
+            game_time += time.perf_counter() - start
+            batch.clear()
+
         for k, (cand, cls) in enumerate(zip(candidates, classes)):
             penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
             if penalties[k] >= np.min(costs):
@@ -118,12 +135,11 @@ class HomotopyGame:
                     break
             if warm is None:
                 warm = self.ocp.guess_from_references(x, refs)
-            sol = self.ocp.solve(x, refs, *warm)
-            game_time += sol.solve_time
-            statuses[k] = sol.status
-            if sol.success:
-                solutions[k] = sol
-                costs[k] = sol.cost + penalties[k]
+            batch.append((k, (x, refs, *warm)))
+            if len(batch) > self.solver.live_workers:
+                solve_batch()
+        if batch:
+            solve_batch()
         feasible = int(np.isfinite(costs).sum())
         diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
                 "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,

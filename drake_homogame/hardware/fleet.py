@@ -280,6 +280,10 @@ class JackalFleet:
                     self._latch(Fault.STALE_POSE, f"{a.name}: no pose from {a.vicon_topic} for {age:.2f} s")
             if now - self._last_tick > self.safety.watchdog_periods * self.dt:
                 with self._lock:
+                    if not self.stalled and self.log is not None:
+                        self.log.write("/faults", "homogame.Fault", {
+                            "t": self.log.now(), "code": int(Fault.STALLED), "name": "STALLED",
+                            "detail": f"no Simulator tick for {now - self._last_tick:.2f} s"})
                     self.stalled = True
                     if now - self._last_stall_zero >= self.dt:
                         self._last_stall_zero = now

@@ -1,0 +1,107 @@
+"""Candidate OCPs solved side by side in worker processes (issue 8: the K candidates of
+Pi_top are independent problems).
+
+Threads don't help here: neither SNOPT nor PIQP releases the GIL (two solves in two threads
+took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` processes
+(spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once, and
+hands a batch of candidates out: the calling process solves one itself while the workers
+solve the others. The workers start with the solver (spawning and building the OCP takes a
+few seconds, better before the first tick than in it). A worker that dies — or never
+starts: a script that spawns processes needs ``if __name__ == "__main__":`` — is dropped
+with one warning, and its candidates are solved in the calling process: nothing is lost.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from multiprocessing import get_context
+
+
+def _serve(conn, ocp_args: tuple) -> None:
+    """Worker loop: build the OCP once, then solve (x, refs, X0, U0) until told to stop."""
+    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[name] = "1"
+    from . import make_ocp
+
+    ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
+    while True:
+        task = conn.recv()
+        if task is None:
+            return
+        conn.send(ocp.solve(*task))
+
+
+class CandidateSolver:
+    """``solve_batch(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes."""
+
+    def __init__(self, ocp, ocp_args: tuple, workers: int):
+        self.ocp = ocp                  # the calling process's own instance
+        self.ocp_args = ocp_args        # make_ocp(*ocp_args[:5], **ocp_args[5]) in each worker
+        self.workers = max(0, int(workers))
+        self._conns: list = []
+        self._procs: list = []
+        if self.workers:
+            self._start()
+
+    def _start(self) -> None:
+        ctx = get_context("spawn")
+        for _ in range(self.workers):
+            parent, child = ctx.Pipe()
+            proc = ctx.Process(target=_serve, args=(child, self.ocp_args), daemon=True)
+            proc.start()
+            self._conns.append(parent)
+            self._procs.append(proc)
+
+    @property
+    def live_workers(self) -> int:
+        return len(self._conns)
+
+    def solve_batch(self, tasks: list) -> list:
+        """Solve every task; at most ``len(workers) + 1`` at a time, in order."""
+        results: list = [None] * len(tasks)
+        n = 0
+        while n < len(tasks):
+            sent = []
+            for conn in list(self._conns[:len(tasks) - n - 1]):
+                try:
+                    conn.send(tasks[n + 1 + len(sent)])
+                    sent.append(conn)
+                except (OSError, EOFError):
+                    self._drop(conn)
+            results[n] = self.ocp.solve(*tasks[n])
+            for m, conn in enumerate(sent, start=n + 1):
+                try:
+                    results[m] = conn.recv()
+                except (OSError, EOFError):
+                    self._drop(conn)
+                    results[m] = self.ocp.solve(*tasks[m])
+            n += 1 + len(sent)
+        return results
+
+    def _drop(self, conn) -> None:
+        k = self._conns.index(conn)
+        self._conns.pop(k)
+        self._procs.pop(k).join(timeout=0.1)
+        warnings.warn("game.parallel_candidates: a worker process died (a script that starts "
+                      "processes needs `if __name__ == \"__main__\":`); its candidates are "
+                      "solved in this process", RuntimeWarning, stacklevel=3)
+
+    def close(self) -> None:
+        for conn in self._conns:
+            try:
+                conn.send(None)
+            except (OSError, EOFError):
+                pass
+        for proc in self._procs:
+            proc.join(timeout=2.0)
+            if proc.is_alive():
+                proc.terminate()
+        self._conns, self._procs = [], []
+
+    def __del__(self):
+        self.close()
+
+    def __getstate__(self):  # a pickled copy gets no processes
+        return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0,
+                "_conns": [], "_procs": []}
