@@ -271,6 +271,19 @@ def cmd_benchmark(args) -> int:
     return 0
 
 
+def cmd_paired(args) -> int:
+    from .evaluation import paired_comparison
+
+    for d in (args.a, args.b):
+        if not (Path(d) / "results.jsonl").exists():
+            raise ScenarioError(f"paired: no results.jsonl in {d!r}")
+    try:
+        print(paired_comparison(Path(args.a), Path(args.b), args.controller))
+    except ValueError as exc:
+        raise ScenarioError(f"paired: {exc}") from None
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="homogame",
@@ -343,6 +356,12 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     bm.set_defaults(func=cmd_benchmark)
+
+    pr = sub.add_parser("paired", help="compare two benchmark sweeps on the seeds both ran (e.g. SNOPT vs SQP-RTI)")
+    pr.add_argument("a", help="folder of the reference sweep (its results.jsonl)")
+    pr.add_argument("b", help="folder of the sweep compared against it")
+    pr.add_argument("--controller", choices=CONTROLLERS, default="homotopy")
+    pr.set_defaults(func=cmd_paired)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")
     bp.add_argument("--agents", type=int, nargs="+", default=[3, 4, 5, 6])

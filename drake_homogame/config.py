@@ -116,6 +116,7 @@ class GameConfig:
     rti_violation_tolerance: float = 0.05
     rti_qp_solver: str = "piqp"
     parallel_candidates: int = 0
+    rti_early_exit: bool = True
 
 
 @dc.dataclass

@@ -544,3 +544,40 @@ def run_prefilter_rank(trials: int, agent_counts, out: Path, workers: int = 1, s
     (out / "prefilter_rank.md").write_text(md)
     (out / "prefilter_rank.json").write_text(json.dumps(report, indent=2) + "\n")
     return {"markdown": md, "report": report, "results": results}
+
+
+# --------------------------------------------------------------------------------------
+# Paired comparison of two sweeps (e.g. SNOPT vs SQP-RTI Table I)
+# --------------------------------------------------------------------------------------
+
+
+def paired_comparison(dir_a: Path, dir_b: Path, controller: str = "homotopy") -> str:
+    """Markdown: B against A on the seeds both ran, path length and completion time over the
+    agents of runs both finished (the fair way to compare modes that time out differently)."""
+    def runs(d):
+        out = {}
+        for r in load_results(Path(d) / "results.jsonl").values():
+            if r.get("status") == "ok" and r["job"]["controller"] == controller:
+                out[(r["job"].get("agents"), r["job"]["seed"])] = r["metrics"]
+        return out
+
+    a, b = runs(dir_a), runs(dir_b)
+    seeds = sorted(set(a) & set(b))
+    if not seeds:
+        raise ValueError(f"no {controller} runs in common between {dir_a} and {dir_b}")
+    both = [k for k in seeds if a[k]["success"] and b[k]["success"]]
+
+    def column(m, field):
+        return np.array([x[field] for k in both for x in m[k]["agents"] if not x["scripted"]], float)
+
+    lines = [f"{controller}: {dir_b} against {dir_a}, {len(seeds)} common runs, "
+             f"{len(both)} finished by both", "",
+             "| | A | B | B vs A | median per-agent B - A |", "|---|---|---|---|---|",
+             f"| success | {sum(a[k]['success'] for k in seeds)} | {sum(b[k]['success'] for k in seeds)} | | |",
+             f"| collisions | {sum(a[k]['collisions'] for k in seeds)} | {sum(b[k]['collisions'] for k in seeds)} | | |"]
+    for field, unit in (("path_length", "m"), ("completion_time", "s")):
+        va, vb = column(a, field), column(b, field)
+        if va.size:
+            lines.append(f"| {field} [{unit}] | {va.mean():.3f} | {vb.mean():.3f} | "
+                         f"{100 * (vb.mean() / va.mean() - 1):+.1f} % | {np.median(vb - va):+.3f} |")
+    return "\n".join(lines)

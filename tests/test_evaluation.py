@@ -91,3 +91,27 @@ def test_timing_reports_both_solver_modes(tmp_path):
     assert "game, K candidates [snopt]" in md and "game, K candidates [sqp-rti]" in md
     table = json.loads((tmp_path / "timing.json").read_text())
     assert table["snopt/3"]["game_ms"]["ticks"] == table["sqp-rti/3"]["game_ms"]["ticks"] == 5
+
+
+def test_paired_comparison_uses_only_runs_both_sweeps_finished(tmp_path):
+    import json
+
+    from drake_homogame.evaluation import paired_comparison
+
+    def sweep(name, times, success):
+        d = tmp_path / name
+        d.mkdir()
+        with open(d / "results.jsonl", "w") as f:
+            for seed, (t, ok) in enumerate(zip(times, success)):
+                agents = [{"name": "R1", "scripted": False, "reached": ok, "completion_time": t,
+                           "path_length": 2 * t}]
+                f.write(json.dumps({"key": f"k{seed}", "status": "ok",
+                                    "job": {"controller": "homotopy", "agents": 3, "seed": seed},
+                                    "metrics": {"success": ok, "collisions": 0, "agents": agents}}) + "\n")
+        return d
+
+    a = sweep("a", [10.0, 12.0, 14.0], [True, True, True])
+    b = sweep("b", [11.0, 99.0, 15.4], [True, False, True])   # seed 1 timed out in B
+    md = paired_comparison(a, b)
+    assert "3 common runs, 2 finished by both" in md
+    assert "| completion_time [s] | 12.000 | 13.200 | +10.0 % | +1.200 |" in md
