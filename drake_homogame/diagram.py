@@ -16,9 +16,6 @@ either way, so the controller part is the same.
 from __future__ import annotations
 
 import dataclasses as dc
-import signal
-import sys
-import threading
 import time
 from pathlib import Path
 from typing import Optional
@@ -222,33 +219,18 @@ def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) ->
     However the run ends (goals, time limit, Ctrl-C, an exception) every robot gets zeros and
     the MCAP file is finished. While it runs, SIGUSR1 (``kill -USR1 PID``) or Enter on the
     terminal re-arms after a latched fault."""
-    from .hardware.fleet import JackalFleet
+    from .hardware.fleet import JackalFleet, operator_rearm
     from .mcap_log import McapRunLog
 
     with McapRunLog(log_path) as log, JackalFleet(scenario, log=log) as fleet:
         fleet.connect()
         handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log)
-        restore = _operator_rearm(fleet)
+        restore = operator_rearm(fleet)
         try:
             fleet.start()
             return simulate(scenario, handles, realtime_rate=scenario.plant.realtime_rate)
         finally:
             restore()
-
-
-def _operator_rearm(fleet):
-    """SIGUSR1 and Enter (on a terminal) ask the fleet to re-arm; returns the undo."""
-    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGUSR1"):
-        return lambda: None
-    previous = signal.signal(signal.SIGUSR1, lambda *_: fleet.request_rearm())
-    if sys.stdin is not None and sys.stdin.isatty():
-        def read_lines():
-            for _line in sys.stdin:
-                fleet.request_rearm()
-        threading.Thread(target=read_lines, name="rearm-console", daemon=True).start()
-        print("[jackal] running; after a fault press Enter (or kill -USR1 %d) to re-arm" %
-              __import__("os").getpid(), flush=True)
-    return lambda: signal.signal(signal.SIGUSR1, previous)
 
 
 def run_scenario(scenario: Scenario, out: Optional[Path] = None,

@@ -325,3 +325,25 @@ def test_cli_reports_a_missing_server_and_a_bad_plant_option_in_one_line(capsys)
     assert err.startswith("homogame: error: plant: no rosbridge server at ws://127.0.0.1:1") and "\n" not in err
     assert main(["run", str(LAB), "--plant", "nowhere"]) == 2
     assert "--plant: expected HOST:PORT, got 'nowhere'" in capsys.readouterr().err
+
+
+def test_sigusr1_re_arms_after_the_cause_is_fixed(lab):
+    import os
+    import signal
+
+    from drake_homogame.hardware.fleet import operator_rearm
+
+    scenario, rig = lab
+    with JackalFleet(scenario) as fleet, Ticker(fleet):
+        fleet.connect()
+        fleet.start()
+        restore = operator_rearm(fleet)
+        try:
+            rig.silence("H")
+            wait_for(lambda: fleet.fault == Fault.STALE_POSE, timeout=1.0)
+            rig.silence("H", False)
+            time.sleep(0.1)
+            os.kill(os.getpid(), signal.SIGUSR1)   # what `kill -USR1 <pid>` does
+            wait_for(lambda: fleet.fault == Fault.NONE, timeout=1.0)
+        finally:
+            restore()

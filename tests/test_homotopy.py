@@ -1,7 +1,6 @@
 """Homotopy planner (Algorithm 1) and H-signatures."""
 
 import numpy as np
-import pytest
 
 from drake_homogame.config import PlannerConfig
 from drake_homogame.homotopy import h_signature, plan_agent, winding_codes

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import dataclasses as dc
 import time
-from typing import Callable, Optional
+from typing import Callable
 
 import numpy as np
 from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff

@@ -246,7 +246,6 @@ class SqpRtiOcp:
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
-        N, T = self.num_agents, self.horizon
         margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
         violation = np.inf
         for _ in range(max(1, self.game.rti_iterations)):

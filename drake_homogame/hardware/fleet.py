@@ -20,7 +20,10 @@ flush time when it is older than one control period.
 from __future__ import annotations
 
 import dataclasses as dc
+import os
+import signal
 import socket
+import sys
 import threading
 import time
 from typing import Optional
@@ -351,3 +354,19 @@ class JackalFleet:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def operator_rearm(fleet: JackalFleet):
+    """SIGUSR1 (``kill -USR1 PID``) and Enter on a terminal ask ``fleet`` to re-arm (the
+    watchdog thread does it); returns the function that undoes this."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "SIGUSR1"):
+        return lambda: None
+    previous = signal.signal(signal.SIGUSR1, lambda *_: fleet.request_rearm())
+    if sys.stdin is not None and sys.stdin.isatty():
+        def read_lines():
+            for _line in sys.stdin:
+                fleet.request_rearm()
+        threading.Thread(target=read_lines, name="rearm-console", daemon=True).start()
+        print(f"[jackal] running; after a fault press Enter (or kill -USR1 {os.getpid()}) "
+              "to re-arm", flush=True)
+    return lambda: signal.signal(signal.SIGUSR1, previous)
