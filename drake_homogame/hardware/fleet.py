@@ -260,9 +260,14 @@ class JackalFleet:
                 self.fault, self.fault_detail = fault, detail
                 self.counters["faults"] += 1
             self._send_zeros()
-        if first and self.log is not None:
-            self.log.write("/faults", "homogame.Fault", {"t": self.log.now(), "code": int(fault),
-                                                         "name": fault.name, "detail": detail})
+        if first:
+            self._log_fault(int(fault), fault.name, detail)
+
+    def _log_fault(self, code: int, name: str, detail: str) -> None:
+        """A record on the MCAP log's ``/faults`` channel (latches, STALLED, REARMED, SHUTDOWN)."""
+        if self.log is not None:
+            self.log.write("/faults", "homogame.Fault",
+                           {"t": self.log.now(), "code": code, "name": name, "detail": detail})
 
     # ------------------------------------------------------------------ watchdog, re-arm
     def _watch(self) -> None:
@@ -283,10 +288,9 @@ class JackalFleet:
                     self._latch(Fault.STALE_POSE, f"{a.name}: no pose from {a.vicon_topic} for {age:.2f} s")
             if now - self._last_tick > self.safety.watchdog_periods * self.dt:
                 with self._lock:
-                    if not self.stalled and self.log is not None:
-                        self.log.write("/faults", "homogame.Fault", {
-                            "t": self.log.now(), "code": int(Fault.STALLED), "name": "STALLED",
-                            "detail": f"no Simulator tick for {now - self._last_tick:.2f} s"})
+                    if not self.stalled:
+                        self._log_fault(int(Fault.STALLED), "STALLED",
+                                        f"no Simulator tick for {now - self._last_tick:.2f} s")
                     self.stalled = True
                     if now - self._last_stall_zero >= self.dt:
                         self._last_stall_zero = now
@@ -312,9 +316,7 @@ class JackalFleet:
             for a in self.agents.values():
                 if a.filter is not None:
                     a.filter.stop()
-        if self.log is not None:
-            self.log.write("/faults", "homogame.Fault", {"t": self.log.now(), "code": 0,
-                                                         "name": "REARMED", "detail": previous.name})
+        self._log_fault(0, "REARMED", previous.name)
         return True, f"re-armed (was {previous.name})"
 
     # ------------------------------------------------------------------ shutdown
@@ -331,9 +333,8 @@ class JackalFleet:
             for _ in range(SHUTDOWN_ZEROS):
                 self._send_zeros()
                 time.sleep(SHUTDOWN_SPACING)
-        if was_running and self.log is not None:
-            self.log.write("/faults", "homogame.Fault", {"t": self.log.now(), "code": int(Fault.SHUTDOWN),
-                                                         "name": "SHUTDOWN", "detail": "zeros sent"})
+        if was_running:
+            self._log_fault(int(Fault.SHUTDOWN), "SHUTDOWN", "zeros sent")
 
     def close(self) -> None:
         """Shut down and close the WebSocket (no reconnect attempts afterwards)."""
