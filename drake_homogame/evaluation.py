@@ -11,7 +11,6 @@ seeded, so results do not depend on the number of workers or their order.
 from __future__ import annotations
 
 import json
-import os
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -19,21 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-
+from .threads import pin_blas_threads
 
 def job_key(job: dict) -> str:
     return "|".join(f"{k}={job[k]}" for k in sorted(job) if k not in ("keep_trajectory", "keep_ticks"))
 
-
-def _pin_threads() -> None:
-    for name in THREAD_VARIABLES:
-        os.environ[name] = "1"
-    try:
-        from threadpoolctl import threadpool_limits
-        threadpool_limits(1)
-    except ImportError:  # pragma: no cover - optional
-        pass
 
 
 def _scenario_for(job: dict):
@@ -196,7 +185,7 @@ def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | N
                 record(run_job(job))
         else:
             with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                     initializer=_pin_threads) as pool:
+                                     initializer=pin_blas_threads) as pool:
                 futures = [pool.submit(run_job, j) for j in todo]
                 try:
                     for future in as_completed(futures):

@@ -13,15 +13,15 @@ with one warning, and its candidates are solved in the calling process: nothing 
 
 from __future__ import annotations
 
-import os
 import warnings
 from multiprocessing import get_context
+
+from ..threads import pin_blas_threads
 
 
 def _serve(conn, ocp_args: tuple) -> None:
     """Worker loop: build the OCP once, then solve (x, refs, X0, U0) until told to stop."""
-    for name in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[name] = "1"
+    pin_blas_threads()
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])

@@ -248,14 +248,16 @@ class SqpRtiOcp:
         Xb[:, 0] = x_init
         margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
         violation = np.inf
-        for _ in range(max(1, self.game.rti_iterations)):
+        steps = max(1, self.game.rti_iterations)
+        for step in range(steps):
             status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins)
             if status not in STATUS_SOLVED or not np.all(np.isfinite(Xb)):
                 break
             self.last_slack = slack  # the L1 slacks of the last QP (for diagnostics and tests)
-            violation = self.violation(Xb, references, margins)
-            if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
-                break  # the nonlinear check passes: no further step this tick
+            if self.game.rti_early_exit or step == steps - 1:  # else only the last is checked
+                violation = self.violation(Xb, references, margins)
+                if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
+                    break  # the nonlinear check passes: no further step this tick
         elapsed = time.perf_counter() - start
         ok = status in STATUS_SOLVED and violation <= self.game.rti_violation_tolerance
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
