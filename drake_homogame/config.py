@@ -98,7 +98,12 @@ class GameConfig:
     one iteration timed out in 6 (steps failing the nonlinear check tick after tick), two in
     1 (as SNOPT) with completion +2.4 % against SNOPT, three in none, path -1.0 % and
     completion +1.3 %. ``parallel_candidates`` worker processes solve the homotopy game's candidates
-    beside the calling process (``game/parallel.py``; 0: one after the other).
+    beside the calling process (``game/parallel.py``; 0: one after the other), and plan the
+    agents (Algorithm 1) for the planner. Real-time settings (issue 8): ``rti_screen_distance``
+    leaves coupling rows inactive by more than that [m] out of the QP; ``rti_min_contraction``
+    gives a candidate up for this tick once a step shrinks its violation by less than that
+    factor; a failed candidate's class gets ``rti_retry_steps`` steps from its last iterate at
+    the next tick (0: restart it from its references).
     """
 
     solver: str = "snopt"
@@ -117,6 +122,9 @@ class GameConfig:
     rti_qp_solver: str = "piqp"
     parallel_candidates: int = 0
     rti_early_exit: bool = True
+    rti_screen_distance: float = 1.5
+    rti_min_contraction: float = 0.5
+    rti_retry_steps: int = 1
 
 
 @dc.dataclass
@@ -416,6 +424,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     game = scenario.game
     if game.parallel_candidates < 0:
         raise ScenarioError(f"game.parallel_candidates: must be 0 or more, got {game.parallel_candidates}")
+    if game.rti_retry_steps < 0:
+        raise ScenarioError(f"game.rti_retry_steps: must be 0 or more, got {game.rti_retry_steps}")
     if game.rti_qp_solver not in RTI_QP_SOLVERS:
         raise ScenarioError(f"game.rti_qp_solver: unknown QP solver {game.rti_qp_solver!r} "
                             f"(choose from {', '.join(RTI_QP_SOLVERS)})")
@@ -424,7 +434,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     for field in ("min_distance", "major_iterations_limit", "iterations_limit",
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",
-                  "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance"):
+                  "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance",
+                  "rti_screen_distance", "rti_min_contraction"):
         _require_positive(getattr(game, field), f"game.{field}")
     orca = scenario.orca
     for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",

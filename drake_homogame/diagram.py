@@ -88,7 +88,9 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
     builder.Connect(controller.GetOutputPort("command"), demux.get_input_port(0))
     builder.Connect(mux.get_output_port(0), controller.GetInputPort("joint_state"))
     if controller.HasInputPort("plan"):
-        planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario))
+        # the planner shares the game's worker processes (Algorithm 1 per agent on them)
+        pool = getattr(getattr(controller, "game", None), "solver", None)
+        planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario, pool))
         builder.Connect(mux.get_output_port(0), planner.GetInputPort("joint_state"))
         builder.Connect(planner.GetOutputPort("plan"), controller.GetInputPort("plan"))
     status_mux = builder.AddNamedSystem("plant_status_mux", Multiplexer([STATUS_SIZE] * N))

@@ -71,6 +71,7 @@ def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
 def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(crossing):
     from drake_homogame.game.homotopy_game import HomotopyGame
     from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.homotopy.planner import plan_all
     from drake_homogame.scenarios import along_straight_lines
 
     crossing.game.solver = "sqp-rti"
@@ -92,5 +93,39 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
             s = game.ocp.solve(*task)
             assert p.success == s.success and p.cost == pytest.approx(s.cost, rel=1e-9)
             np.testing.assert_allclose(p.states, s.states, atol=1e-9)
+        # The planner's agents spread over the same workers: the same paths.
+        goals = np.array([a.goal for a in crossing.agents])
+        seq = plan_all(x[:, :2], goals, crossing.planner, c.v_ref * c.dt)
+        par = plan_all(x[:, :2], goals, crossing.planner, c.v_ref * c.dt, game.solver)
+        assert game.solver.live_workers == 1
+        assert [[(p.codes, p.points.tolist()) for p in agent] for agent in par] == \
+            [[(p.codes, p.points.tolist()) for p in agent] for agent in seq]
     finally:
         game.solver.close()
+
+
+def test_screened_rows_leave_the_step_unchanged():
+    """Coupling rows satisfied by more than rti_screen_distance stay out of the QP; the step
+    is the one with every row (the rows left out stay inactive), and the QP is smaller."""
+    from drake_homogame.game.homotopy_game import HomotopyGame
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import random_scenario
+
+    scenario = random_scenario(5, 1)
+    scenario.game.solver = "sqp-rti"
+    game = HomotopyGame(scenario)
+    x = np.array([a.start for a in scenario.agents], float)
+    c = scenario.control
+    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
+                         scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    refs = game.references(x, plan.top[0])
+    guess = game.ocp.guess_from_references(x, refs)
+    screened = game.ocp.solve(x, refs, *guess, max_steps=1)
+    kept, rows = game.ocp.last_rows
+    assert kept < 0.8 * rows
+    scenario.game.rti_screen_distance = 1000.0
+    full_ocp = HomotopyGame(scenario).ocp
+    full = full_ocp.solve(x, refs, *guess, max_steps=1)
+    assert full_ocp.last_rows == (rows, rows)
+    assert screened.success == full.success
+    np.testing.assert_allclose(screened.states, full.states, atol=2e-3)

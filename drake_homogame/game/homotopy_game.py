@@ -10,9 +10,11 @@ For every candidate of Pi_top (this tick's plan):
 
 The cheapest feasible candidate is applied (its u_0). A candidate whose penalty alone is at
 least the best cost found so far is not solved (Phi_h >= 0: it cannot win). Each candidate is
-warm-started from
-last tick's solution of the same joint class when there is one, else from its references.
-Infeasible candidates are skipped; if all fail, the MPC falls back (``mpc.fallback_tick``).
+warm-started from last tick's solution of the same joint class when there is one, else from
+its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
+continues from it at the next tick with ``game.rti_retry_steps`` QP steps (iterating across
+ticks, instead of restarting every tick). Infeasible candidates are skipped; if all fail, the
+MPC falls back (``mpc.fallback_tick``).
 """
 
 from __future__ import annotations
@@ -40,6 +42,24 @@ def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | 
     return n * lambda_pen
 
 
+def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
+    """tau (N, T+1, 2) along each agent's candidate path (points) from its progress."""
+    return np.stack([time_indexed_reference(points, x[i], control.v_ref, control.dt, control.horizon)
+                     for i, points in enumerate(paths)])
+
+
+def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple):
+    """One candidate from start to end, a lane's unit of work: its references, the warm start
+    (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
+    references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI)."""
+    refs = candidate_references(x, paths, control)
+    if cached is not None:
+        warm = shifted_guess(*cached[:2], x, cached[2], control.dt)
+    else:
+        warm = ocp.guess_from_references(x, refs)
+    return ocp.solve(x, refs, *warm, *steps)
+
+
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
 
 
@@ -65,7 +85,11 @@ class HomotopyGame:
             "has_previous": (1,), "previous_class": (N, C),
             "cache_age": (1,), "cache_valid": (K,), "cache_class": (K, N, C),
             "cache_states": (K, N, T + 1, 3), "cache_commands": (K, N, T, 2),
+            "cache_failed": (K,),
         })
+        # SQP-RTI iterates across ticks: a candidate that failed keeps its last iterate, and
+        # its class gets game.rti_retry_steps QP steps from it at the next tick.
+        self.retry_steps = scenario.game.rti_retry_steps if scenario.game.solver == "sqp-rti" else 0
         self.memory_size = self._packer.size
         names = scenario.agent_names
         # The selected joint class: the code (CW -1, S 0, CCW +1) of agent i w.r.t. agent j,
@@ -84,9 +108,7 @@ class HomotopyGame:
 
     def references(self, x: np.ndarray, candidate) -> np.ndarray:
         """tau (N, T+1, 2) along the candidate's paths from each agent's progress."""
-        c = self.scenario.control
-        return np.stack([time_indexed_reference(p.points, x[i], c.v_ref, c.dt, c.horizon)
-                         for i, p in enumerate(candidate.paths)])
+        return candidate_references(x, [p.points for p in candidate.paths], self.scenario.control)
 
     def candidate_class(self, candidate) -> np.ndarray:
         """The joint class as an (N, N-1) array of codes."""
@@ -107,17 +129,21 @@ class HomotopyGame:
         penalties = np.zeros(K)
         statuses = np.zeros(K)
         solutions = [None] * K
+        iterates = [None] * K  # last iterates of failed candidates (SQP-RTI retry)
         game_time = 0.0
         batch = []  # candidates solved together: 1 + game.parallel_candidates at a time
 
         def solve_batch():
             nonlocal game_time
             start = time.perf_counter()
-            for (k, _), sol in zip(batch, self.solver.solve_batch([t for _, t in batch])):
+            tasks = [(s.control, *t) for _, t in batch]
+            for (k, _), sol in zip(batch, self.solver.solve_batch(tasks, solve_candidate)):
                 statuses[k] = sol.status
                 if sol.success:
                     solutions[k] = sol
                     costs[k] = sol.cost + penalties[k]
+                elif self.retry_steps and np.all(np.isfinite(sol.states)):
+                    iterates[k] = sol
             game_time += time.perf_counter() - start
             batch.clear()
 
@@ -126,16 +152,14 @@ class HomotopyGame:
             if penalties[k] >= np.min(costs):
                 statuses[k] = SKIPPED  # Phi_h >= 0, so this candidate cannot beat the best
                 continue
-            refs = self.references(x, cand)
-            warm = None
+            cached, retry = None, ()
             for slot in np.flatnonzero(m["cache_valid"] > 0.5):
                 if np.array_equal(m["cache_class"][slot], cls):
-                    warm = shifted_guess(m["cache_states"][slot], m["cache_commands"][slot], x,
-                                         cache_age + 1, s.control.dt)
+                    cached = (m["cache_states"][slot], m["cache_commands"][slot], cache_age + 1)
+                    if m["cache_failed"][slot] > 0.5:
+                        retry = (self.retry_steps,)  # continue the failed iterate
                     break
-            if warm is None:
-                warm = self.ocp.guess_from_references(x, refs)
-            batch.append((k, (x, refs, *warm)))
+            batch.append((k, (x, tuple(p.points for p in cand.paths), cached, retry)))
             if len(batch) > self.solver.live_workers:
                 solve_batch()
         if batch:
@@ -167,16 +191,18 @@ class HomotopyGame:
         cache_class = np.zeros_like(m["cache_class"])
         cache_states = np.zeros_like(m["cache_states"])
         cache_commands = np.zeros_like(m["cache_commands"])
-        for k, sol in enumerate(solutions):
-            if sol is not None:
+        cache_failed = np.zeros(K)
+        for k, (sol, it) in enumerate(zip(solutions, iterates)):
+            if sol is not None or it is not None:
                 cache_valid[k] = 1.0
+                cache_failed[k] = float(sol is None)
                 cache_class[k] = classes[k]
-                cache_states[k] = sol.states
-                cache_commands[k] = sol.commands
+                cache_states[k] = (sol or it).states
+                cache_commands[k] = (sol or it).commands
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
             cache_age=[0.0], cache_valid=cache_valid, cache_class=cache_class,
-            cache_states=cache_states, cache_commands=cache_commands)
+            cache_states=cache_states, cache_commands=cache_commands, cache_failed=cache_failed)
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best),
                     **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))

@@ -20,7 +20,8 @@ from ..threads import pin_blas_threads
 
 
 def _serve(conn, ocp_args: tuple) -> None:
-    """Worker loop: build the OCP once, then solve (x, refs, X0, U0) until told to stop."""
+    """Worker loop: build the OCP once, then answer ("solve", ocp.solve arguments) and
+    ("map", fn, argument tuples) until told to stop."""
     pin_blas_threads()
     from . import make_ocp
 
@@ -29,11 +30,19 @@ def _serve(conn, ocp_args: tuple) -> None:
         task = conn.recv()
         if task is None:
             return
-        conn.send(ocp.solve(*task))
+        if task[0] == "map":
+            conn.send([task[1](*args) for args in task[2]])
+        else:
+            conn.send(_solve(ocp, task[1], task[2]))
+
+
+def _solve(ocp, fn, task: tuple):
+    return ocp.solve(*task) if fn is None else fn(ocp, *task)
 
 
 class CandidateSolver:
-    """``solve_batch(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes."""
+    """``solve_batch(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes;
+    ``map`` for other per-item work (the planner's agents)."""
 
     def __init__(self, ocp, ocp_args: tuple, workers: int):
         self.ocp = ocp                  # the calling process's own instance
@@ -57,26 +66,54 @@ class CandidateSolver:
     def live_workers(self) -> int:
         return len(self._conns)
 
-    def solve_batch(self, tasks: list) -> list:
-        """Solve every task; at most ``len(workers) + 1`` at a time, in order."""
+    def solve_batch(self, tasks: list, fn=None) -> list:
+        """Solve every task, ``ocp.solve(*task)`` or ``fn(ocp, *task)`` (``fn`` a module-level
+        function); at most ``len(workers) + 1`` at a time, in order."""
         results: list = [None] * len(tasks)
         n = 0
         while n < len(tasks):
             sent = []
             for conn in list(self._conns[:len(tasks) - n - 1]):
                 try:
-                    conn.send(tasks[n + 1 + len(sent)])
+                    conn.send(("solve", fn, tasks[n + 1 + len(sent)]))
                     sent.append(conn)
                 except (OSError, EOFError):
                     self._drop(conn)
-            results[n] = self.ocp.solve(*tasks[n])
+            results[n] = _solve(self.ocp, fn, tasks[n])
             for m, conn in enumerate(sent, start=n + 1):
                 try:
                     results[m] = conn.recv()
                 except (OSError, EOFError):
                     self._drop(conn)
-                    results[m] = self.ocp.solve(*tasks[m])
+                    results[m] = _solve(self.ocp, fn, tasks[m])
             n += 1 + len(sent)
+        return results
+
+    def map(self, fn, arg_tuples: list) -> list:
+        """``[fn(*a) for a in arg_tuples]``, interleaved over this process and the workers
+        (``fn`` a module-level function; the homotopy planner's per-agent Algorithm 1)."""
+        arg_tuples = list(arg_tuples)
+        lanes = len(self._conns) + 1
+        sent = []
+        for w, conn in enumerate(list(self._conns), start=1):
+            if w < len(arg_tuples):
+                try:
+                    conn.send(("map", fn, arg_tuples[w::lanes]))
+                    sent.append((w, conn))
+                except (OSError, EOFError):
+                    self._drop(conn)
+        results: list = [None] * len(arg_tuples)
+        done = {0} | {w for w, _ in sent}
+        results[0::lanes] = [fn(*a) for a in arg_tuples[0::lanes]]
+        for w, conn in sent:
+            try:
+                results[w::lanes] = conn.recv()
+            except (OSError, EOFError):
+                self._drop(conn)
+                done.discard(w)
+        for w in range(1, lanes):  # lanes no worker answered
+            if w not in done:
+                results[w::lanes] = [fn(*a) for a in arg_tuples[w::lanes]]
         return results
 
     def _drop(self, conn) -> None:

@@ -4,10 +4,18 @@ Around a linearization point (the shifted previous solution, or the references f
 class) the potential-game OCP becomes a QP: the quadratic cost as is, the unicycle dynamics
 (``dynamics.unicycle_step_with_jacobians``) and the coupling constraints (``ocp``'s distance or
 homotopy constraint, same functions) linearized, each coupling row with an L1-penalized slack
-so that no linearization is ever infeasible. The QP's sparsity never changes, so it is set up
-once and only its values are updated each solve. After the step the nonlinear coupling
+so that no linearization is ever infeasible. After the step the nonlinear coupling
 violation is checked: a step that leaves the true constraints violated by more than
-``game.rti_violation_tolerance`` counts as a failed solve.
+``game.rti_violation_tolerance`` counts as a failed solve. Up to ``game.rti_iterations`` steps
+a tick (with ``rti_early_exit``: stop once the check passes, and give up once a step shrinks
+the violation by less than ``rti_min_contraction``).
+
+Constraint screening: a coupling row already satisfied by more than
+``game.rti_screen_distance`` metres at the linearization point is left out of the QP (at
+N = 6 half the hyperplane rows are inactive by more than 1 m); the nonlinear check after the
+step still covers every row, so a row left out that the step violates fails the check and is
+in the next step's QP. PIQP is set up again whenever the row set changes (~2 ms at N = 6,
+against ~14 ms for its solve); OSQP keeps every row (its setup is fixed).
 
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
@@ -148,38 +156,59 @@ class SqpRtiOcp:
 
     def _setup_piqp(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """PIQP's form: A z = b (initial state, dynamics), h_l <= G z <= h_u (coupling rows),
-        x_l <= z <= x_u (controls; slacks >= 0), from the same COO entries as ``_A``."""
+        x_l <= z <= x_u (controls; slacks >= 0), from the same COO entries as ``_A``. The
+        solver itself is set up per screened row set (``_piqp_for``)."""
         import piqp
 
         ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
 
-        def block(mask, offset, m):
-            order = sparse.csc_matrix((np.arange(1, mask.sum() + 1, dtype=float),
-                                       (rows[mask] - offset, cols[mask])), shape=(m, self.nz))
+        def block(mask, offset, m, fmt):
+            order = fmt((np.arange(1, mask.sum() + 1, dtype=float),
+                         (rows[mask] - offset, cols[mask])), shape=(m, self.nz))
             entries = np.flatnonzero(mask)[(order.data - 1).astype(int)]
-            mat = sparse.csc_matrix((self._vals[entries], order.indices, order.indptr), shape=(m, self.nz))
+            mat = fmt((self._vals[entries], order.indices, order.indptr), shape=(m, self.nz))
             return mat, entries
 
-        self._eq, self._eq_entries = block(rows < ru, 0, ru)
-        self._G, self._G_entries = block((rows >= rp) & (rows < rs), rp, rs - rp)
+        self._eq, self._eq_entries = block(rows < ru, 0, ru, sparse.csc_matrix)
+        # CSR: the screened row sets are row slices
+        self._G, self._G_entries = block((rows >= rp) & (rows < rs), rp, rs - rp, sparse.csr_matrix)
         x_l, x_u = np.full(self.nz, -np.inf), np.full(self.nz, np.inf)
         for i in range(self.num_agents):
             U = self._u_base[i] + np.arange(2 * self.horizon)
             x_l[U], x_u[U] = self._l[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)], \
                 self._u[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)]
         x_l[self.nx:] = 0.0
-        self._solver = piqp.SparseSolver()
-        st = self._solver.settings
+        self._x_bounds = (x_l, x_u)
+        self._piqp = piqp
+        self._piqp_solved = piqp.PIQP_SOLVED
+        self._piqp_rows = None  # the row set the current PIQP solver was set up for
+        self._solver = None
+
+    def _piqp_for(self, keep: np.ndarray, q: np.ndarray):
+        """A PIQP solver for the kept coupling rows: the last one when the rows are the same
+        (values updated), else a new setup (the KKT pattern changes with the rows)."""
+        ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
+        l, u = self._l, self._u
+        self._eq.data[:] = self._vals[self._eq_entries]
+        self._G.data[:] = self._vals[self._G_entries]
+        G = self._G[keep].tocsc() if not keep.all() else self._G.tocsc()
+        h_l, h_u = l[rp:rs][keep], u[rp:rs][keep]
+        if self._solver is not None and np.array_equal(keep, self._piqp_rows):
+            self._solver.update(c=q, A=self._eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u)
+            return self._solver
+        solver = self._piqp.SparseSolver()
+        st = solver.settings
         st.verbose = False
         st.eps_abs = st.eps_rel = self.game.rti_qp_tolerance
         st.max_iter = self.game.rti_qp_max_iter
-        st.kkt_solver = piqp.KKTSolver.sparse_ldlt_eq_cond
-        self._solver.setup(self._P, self._q, self._eq, self._l[:ru], self._G,
-                           self._l[rp:rs], self._u[rp:rs], x_l, x_u)
-        self._piqp_solved = piqp.PIQP_SOLVED
+        st.kkt_solver = self._piqp.KKTSolver.sparse_ldlt_eq_cond
+        solver.setup(self._P, q, self._eq, l[:ru], G, h_l, h_u, *self._x_bounds)
+        self._solver, self._piqp_rows = solver, keep.copy()
+        return solver
 
-    def _solve_qp(self, q: np.ndarray, z0: np.ndarray):
-        """Solve the QP with the current values; returns (status, z) — z None unless solved."""
+    def _solve_qp(self, q: np.ndarray, z0: np.ndarray, keep: np.ndarray):
+        """Solve the QP with the current values and the coupling rows ``keep`` (PIQP; OSQP
+        keeps every row); returns (status, z) — z None unless solved."""
         l, u, vals = self._l, self._u, self._vals
         if self.qp_solver == "osqp":
             self._solver.update(q=q, l=l, u=u, Ax=vals[self._csc_from_coo])
@@ -192,14 +221,11 @@ class SqpRtiOcp:
                 return res.info.status, None
             self._y = res.y
             return res.info.status, res.x
-        ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
-        self._eq.data[:] = vals[self._eq_entries]
-        self._G.data[:] = vals[self._G_entries]
-        self._solver.update(c=q, A=self._eq, b=l[:ru], G=self._G, h_l=l[rp:rs], h_u=u[rp:rs])
-        status = self._solver.solve()
+        solver = self._piqp_for(keep, q)
+        status = solver.solve()
         if status != self._piqp_solved:
             return str(status), None
-        return "solved", self._solver.result.x
+        return "solved", solver.result.x
 
     # --- layout helpers ---------------------------------------------------------------
     def _pack(self, X: np.ndarray, U: np.ndarray, slack=None) -> np.ndarray:
@@ -240,7 +266,10 @@ class SqpRtiOcp:
 
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
-              initial_commands: np.ndarray) -> OcpSolution:
+              initial_commands: np.ndarray, max_steps: int | None = None) -> OcpSolution:
+        """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess.
+        The solution holds the last iterate even when the candidate fails (``success``
+        False): the homotopy game continues from it at the next tick."""
         start = time.perf_counter()
         x_init = np.asarray(x_init, float)
         references = np.asarray(references, float)
@@ -248,16 +277,18 @@ class SqpRtiOcp:
         Xb[:, 0] = x_init
         margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
         violation = np.inf
-        steps = max(1, self.game.rti_iterations)
+        steps = max(1, self.game.rti_iterations if max_steps is None else max_steps)
         for step in range(steps):
             status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins)
             if status not in STATUS_SOLVED or not np.all(np.isfinite(Xb)):
                 break
             self.last_slack = slack  # the L1 slacks of the last QP (for diagnostics and tests)
             if self.game.rti_early_exit or step == steps - 1:  # else only the last is checked
-                violation = self.violation(Xb, references, margins)
+                previous, violation = violation, self.violation(Xb, references, margins)
                 if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
                     break  # the nonlinear check passes: no further step this tick
+                if self.game.rti_early_exit and violation > self.game.rti_min_contraction * previous:
+                    break  # not converging fast enough to pass this tick: give up the candidate
         elapsed = time.perf_counter() - start
         ok = status in STATUS_SOLVED and violation <= self.game.rti_violation_tolerance
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
@@ -283,7 +314,13 @@ class SqpRtiOcp:
         # coupling
         rp = self._rows["pair"]
         pair_vals = []
+        keep = np.ones((len(self.pairs), T), bool)
         for n, (c, ji, jj, bound) in enumerate(self.coupling_values(Xb, references, margins)):
+            # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
+            if self.coupling == "distance":
+                keep[n] = np.sqrt(c) - np.sqrt(bound) < self.game.rti_screen_distance
+            else:
+                keep[n] = bound - c < self.game.rti_screen_distance
             i, j = self.pairs[n]
             e = np.concatenate([ji, jj, np.full((T, 1), self._slack_sign)], axis=1)   # (T, 5)
             pair_vals.append(e.reshape(-1))
@@ -299,7 +336,8 @@ class SqpRtiOcp:
         for i in range(N):
             X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
             q[X[:, :2].reshape(-1)] = (-2.0 * self._wk * references[i]).reshape(-1)
-        status, z = self._solve_qp(q, self._pack(Xb, Ub))
+        self.last_rows = (int(keep.sum()), keep.size)  # coupling rows in the QP / in all
+        status, z = self._solve_qp(q, self._pack(Xb, Ub), keep.reshape(-1))
         if z is None:
             return status, Xb, Ub, None
         X, U = self._unpack(z)

@@ -31,10 +31,11 @@ class HomotopyPlan:
 
 
 def homotopy_plan(positions: np.ndarray, goals: np.ndarray, planner: PlannerConfig,
-                  prefilter: PrefilterConfig, step: float, dt: float) -> HomotopyPlan:
-    """Algorithm 1 then Algorithm 2 for the current joint positions (N, 2)."""
+                  prefilter: PrefilterConfig, step: float, dt: float, pool=None) -> HomotopyPlan:
+    """Algorithm 1 then Algorithm 2 for the current joint positions (N, 2); ``pool``: see
+    ``plan_all``."""
     t0 = time.perf_counter()
-    per_agent = plan_all(np.asarray(positions, float), np.asarray(goals, float), planner, step)
+    per_agent = plan_all(np.asarray(positions, float), np.asarray(goals, float), planner, step, pool)
     t1 = time.perf_counter()
     num_valid = int(np.prod([len(p) for p in per_agent]))
     search = prefilter.search

@@ -351,6 +351,11 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
 
 
 def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,
-             step: float) -> list[list[HomotopyPath]]:
-    """Pi_valid^i for every agent (Algorithm 1); the joint set is their Cartesian product."""
-    return [plan_agent(i, positions, goals[i], params, step) for i in range(len(positions))]
+             step: float, pool=None) -> list[list[HomotopyPath]]:
+    """Pi_valid^i for every agent (Algorithm 1); the joint set is their Cartesian product.
+    The agents are independent: ``pool`` (``game.parallel.CandidateSolver``) spreads them
+    over its worker processes."""
+    args = [(i, positions, goals[i], params, step) for i in range(len(positions))]
+    if pool is not None and pool.live_workers:
+        return pool.map(plan_agent, args)
+    return [plan_agent(*a) for a in args]

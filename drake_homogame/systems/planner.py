@@ -19,9 +19,12 @@ class HomotopyPlanner(LeafSystem):
     3); the output is a state output port, with no direct feedthrough.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, pool=None):
+        """``pool``: worker processes to plan the agents on (the homotopy game's, when
+        ``game.parallel_candidates`` > 0; see ``homotopy.planner.plan_all``)."""
         super().__init__()
         self._scenario = scenario
+        self._pool = pool
         self._N = scenario.num_agents
         self._goals = np.array([a.goal for a in scenario.agents], dtype=float)
         self._step = scenario.control.v_ref * scenario.control.dt
@@ -34,6 +37,7 @@ class HomotopyPlanner(LeafSystem):
     def _update(self, context, state):
         x = self._joint_state.Eval(context).reshape(self._N, STATE_SIZE)
         s = self._scenario
-        plan = homotopy_plan(x[:, :2], self._goals, s.planner, s.prefilter, self._step, s.control.dt)
+        plan = homotopy_plan(x[:, :2], self._goals, s.planner, s.prefilter, self._step, s.control.dt,
+                             self._pool)
         state.get_mutable_abstract_state(int(self._plan)).set_value(plan)
         return EventStatus.Succeeded()
