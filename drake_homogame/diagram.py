@@ -74,6 +74,18 @@ def make_robot_system(scenario: Scenario, n: int, fleet=None):
     return JackalInterface(fleet, agent.name, scenario.control.dt)
 
 
+def worker_pool(controller):
+    """The game's worker processes (``game.parallel_candidates``; a ``CandidateSolver``), or None."""
+    return getattr(getattr(controller, "game", None), "solver", None)
+
+
+def close_workers(handles: DiagramHandles) -> None:
+    """Stop the controller's worker processes (``simulate`` does it for a diagram it built)."""
+    pool = worker_pool(handles.controller)
+    if pool is not None:
+        pool.close()
+
+
 def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> DiagramHandles:
     """Wire robots, scripted agents, the controller and loggers for ``scenario``.
 
@@ -89,8 +101,7 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
     builder.Connect(mux.get_output_port(0), controller.GetInputPort("joint_state"))
     if controller.HasInputPort("plan"):
         # the planner shares the game's worker processes (Algorithm 1 per agent on them)
-        pool = getattr(getattr(controller, "game", None), "solver", None)
-        planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario, pool))
+        planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario, worker_pool(controller)))
         builder.Connect(mux.get_output_port(0), planner.GetInputPort("joint_state"))
         builder.Connect(planner.GetOutputPort("plan"), controller.GetInputPort("plan"))
     status_mux = builder.AddNamedSystem("plant_status_mux", Multiplexer([STATUS_SIZE] * N))
@@ -160,8 +171,14 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
     """Advance the Simulator until every agent is at its goal or the time limit passes.
 
     Ctrl-C ends the run early (``termination == "interrupted"``) and keeps what was logged.
-    ``realtime_rate`` > 0 paces the Simulator against the wall clock (hardware: 1)."""
-    handles = handles or build_diagram(scenario)
+    ``realtime_rate`` > 0 paces the Simulator against the wall clock (hardware: 1). A diagram
+    built here has its worker processes stopped at the end (``close_workers``)."""
+    if handles is None:
+        handles = build_diagram(scenario)
+        try:
+            return simulate(scenario, handles, realtime_rate)
+        finally:
+            close_workers(handles)
     diagram = handles.diagram
     simulator = Simulator(diagram)
     simulator.get_mutable_integrator().set_target_accuracy(scenario.simulation.integrator_accuracy)
@@ -233,6 +250,7 @@ def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) ->
             return simulate(scenario, handles, realtime_rate=scenario.plant.realtime_rate)
         finally:
             restore()
+            close_workers(handles)
 
 
 def run_scenario(scenario: Scenario, out: Optional[Path] = None,
@@ -246,4 +264,8 @@ def run_scenario(scenario: Scenario, out: Optional[Path] = None,
         return simulate(scenario)
     from .mcap_log import McapRunLog
     with McapRunLog(mcap) as log:
-        return simulate(scenario, build_diagram(scenario, log=log))
+        handles = build_diagram(scenario, log=log)
+        try:
+            return simulate(scenario, handles)
+        finally:
+            close_workers(handles)

@@ -439,11 +439,12 @@ def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
     for n, s in report.items():
         lines.append(f"| {n} | {s['runs']} | {len(s['crashes'])} | {len(s['collision_seeds'])} | "
                      f"{len(s['timeout_seeds'])} | {len(s['fallback_seeds'])} ({s['fallbacks']}) |")
+    rerun_sets = "".join(f" --set {o}" for o in ([f"game.solver={solver}"] if solver else []) + list(overrides))
     for n, s in report.items():
         for name in ("collision_seeds", "timeout_seeds"):
             if s[name]:
                 lines.append(f"\nN={n} {name.replace('_', ' ')}: {s[name]} "
-                             f"(rerun one: homogame run --agents {n} --seed SEED)")
+                             f"(rerun one: homogame run --agents {n} --seed SEED{rerun_sets})")
         for c in s["crashes"]:
             lines.append(f"\nN={n} crash, seed {c['seed']}: {c['error']}")
     md = "\n".join(lines) + "\n"

@@ -100,21 +100,30 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
         assert game.solver.live_workers == 1
         assert [[(p.codes, p.points.tolist()) for p in agent] for agent in par] == \
             [[(p.codes, p.points.tolist()) for p in agent] for agent in seq]
+        # A worker that dies is dropped with a warning; its candidates are solved here.
+        game.solver._procs[0].kill()
+        game.solver._procs[0].join()
+        with pytest.warns(RuntimeWarning, match="worker process died"):
+            again = game.solver.solve_batch(tasks)
+        assert game.solver.live_workers == 0
+        assert [a.cost for a in again] == pytest.approx([p.cost for p in parallel], rel=1e-9)
     finally:
         game.solver.close()
 
 
 def test_screened_rows_leave_the_step_unchanged():
     """Coupling rows satisfied by more than rti_screen_distance stay out of the QP; the step
-    is the one with every row (the rows left out stay inactive), and the QP is smaller."""
+    is the one with every row (the rows left out stay inactive), and the QP is smaller (N = 6)."""
     from drake_homogame.game.homotopy_game import HomotopyGame
     from drake_homogame.homotopy import homotopy_plan
-    from drake_homogame.scenarios import random_scenario
+    from drake_homogame.scenarios import along_straight_lines, random_scenario
 
-    scenario = random_scenario(5, 1)
+    scenario = random_scenario(6, 0)
     scenario.game.solver = "sqp-rti"
+    scenario.game.rti_qp_tolerance = 1e-7   # compare the QPs' solutions, not their accuracy
     game = HomotopyGame(scenario)
     x = np.array([a.start for a in scenario.agents], float)
+    x[:, :2] = along_straight_lines(scenario.agents, 0.25)   # some pairs about to meet
     c = scenario.control
     plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
                          scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
@@ -128,4 +137,16 @@ def test_screened_rows_leave_the_step_unchanged():
     full = full_ocp.solve(x, refs, *guess, max_steps=1)
     assert full_ocp.last_rows == (rows, rows)
     assert screened.success == full.success
-    np.testing.assert_allclose(screened.states, full.states, atol=2e-3)
+    np.testing.assert_allclose(screened.states, full.states, atol=1e-3)  # a row lost: 0.2 m
+
+
+def test_simulate_stops_its_worker_processes(crossing):
+    import multiprocessing
+
+    crossing.game.solver = "sqp-rti"
+    crossing.game.parallel_candidates = 1
+    crossing.simulation.time_limit = 0.5
+    before = len(multiprocessing.active_children())
+    result = simulate(crossing)
+    assert len(result.times) > 1
+    assert len(multiprocessing.active_children()) == before

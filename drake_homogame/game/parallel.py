@@ -5,10 +5,11 @@ Threads don't help here: neither SNOPT nor PIQP releases the GIL (two solves in 
 took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` processes
 (spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once, and
 hands a batch of candidates out: the calling process solves one itself while the workers
-solve the others. The workers start with the solver (spawning and building the OCP takes a
-few seconds, better before the first tick than in it). A worker that dies — or never
-starts: a script that spawns processes needs ``if __name__ == "__main__":`` — is dropped
-with one warning, and its candidates are solved in the calling process: nothing is lost.
+solve the others. The workers start with the solver, which waits until they are ready
+(spawning and building the OCP takes a few seconds: before the first tick, not in it). A
+worker that dies — or never starts: a script that spawns processes needs
+``if __name__ == "__main__":`` — is dropped with one warning, and its candidates are solved
+in the calling process: nothing is lost.
 """
 
 from __future__ import annotations
@@ -26,6 +27,8 @@ def _serve(conn, ocp_args: tuple) -> None:
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
+    from ..homotopy import planner  # noqa: F401  (imported now: the planner maps its agents here)
+    conn.send("ready")
     while True:
         task = conn.recv()
         if task is None:
@@ -38,6 +41,9 @@ def _serve(conn, ocp_args: tuple) -> None:
 
 def _solve(ocp, fn, task: tuple):
     return ocp.solve(*task) if fn is None else fn(ocp, *task)
+
+
+READY_TIMEOUT = 120.0  # s for a worker to start (import Drake, build the OCP)
 
 
 class CandidateSolver:
@@ -61,6 +67,12 @@ class CandidateSolver:
             proc.start()
             self._conns.append(parent)
             self._procs.append(proc)
+        for conn in list(self._conns):  # wait here, not in the first tick
+            try:
+                if not (conn.poll(READY_TIMEOUT) and conn.recv() == "ready"):
+                    raise EOFError
+            except (OSError, EOFError):
+                self._drop(conn)
 
     @property
     def live_workers(self) -> int:

@@ -19,8 +19,11 @@ against ~14 ms for its solve); OSQP keeps every row (its setup is fixed).
 
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
-given the equalities, the coupling rows and the variable bounds separately; about 22
-iterations whatever the conditioning, 20-25 ms per QP at N = 6. ``osqp`` (ADMM), warm-started
+given the equalities, the coupling rows and the variable bounds separately; about 20
+iterations whatever the conditioning, 20-25 ms per QP at N = 6 with every row, 12-14 ms
+screened. Its duality-gap tolerance is set to ``rti_qp_tolerance`` too (its default 1e-8
+cost ~4 more iterations for nothing the check after the step sees) and its Ruiz scaling is
+off (the data is in metres and seconds: scaling cost ~8 % and saved no iteration). ``osqp`` (ADMM), warm-started
 in the primal (the linearization point) and the dual (the previous solve): fast on the
 distance-coupled baseline (DESIGN.md section 7: 2.1 / 5.5 ms at N = 3 / 6), but on the
 homotopy game's slack-penalized hyperplane rows it needs 800-1900 iterations (18 ms at N = 3,
@@ -200,8 +203,10 @@ class SqpRtiOcp:
         st = solver.settings
         st.verbose = False
         st.eps_abs = st.eps_rel = self.game.rti_qp_tolerance
+        st.eps_duality_gap_abs = st.eps_duality_gap_rel = self.game.rti_qp_tolerance
         st.max_iter = self.game.rti_qp_max_iter
         st.kkt_solver = self._piqp.KKTSolver.sparse_ldlt_eq_cond
+        st.preconditioner_iter = 0  # see the module docstring
         solver.setup(self._P, q, self._eq, l[:ru], G, h_l, h_u, *self._x_bounds)
         self._solver, self._piqp_rows = solver, keep.copy()
         return solver
