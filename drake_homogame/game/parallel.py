@@ -15,6 +15,7 @@ in the calling process: nothing is lost.
 from __future__ import annotations
 
 import warnings
+from importlib import import_module
 from multiprocessing import get_context
 
 from ..threads import pin_blas_threads
@@ -27,7 +28,7 @@ def _serve(conn, ocp_args: tuple) -> None:
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
-    from ..homotopy import planner  # noqa: F401  (imported now: the planner maps its agents here)
+    import_module("drake_homogame.homotopy.planner")  # now, not in a tick: the planner maps agents here
     conn.send("ready")
     while True:
         task = conn.recv()
