@@ -2,6 +2,7 @@
 WebSocket to FakeJackalLab, which simulates the robots and the VICON."""
 
 import _thread
+import gc
 import math
 import threading
 import time
@@ -282,6 +283,7 @@ def test_ctrl_c_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
                 return
             time.sleep(0.01)
 
+    gc.collect()  # earlier tests' garbage: a finalizer run mid-run could swallow the Ctrl-C
     threading.Thread(target=press_ctrl_c, daemon=True).start()
     try:
         result = run_on_jackals(scenario, tmp_path / "run.mcap")

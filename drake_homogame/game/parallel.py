@@ -9,7 +9,9 @@ solve the others. The workers start with the solver, which waits until they are 
 (spawning and building the OCP takes a few seconds: before the first tick, not in it). A
 worker that dies — or never starts: a script that spawns processes needs
 ``if __name__ == "__main__":`` — is dropped with one warning, and its candidates are solved
-in the calling process: nothing is lost.
+in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
+for a diagram it built); there is no ``__del__``: a finalizer run by the garbage collector in
+the middle of a run can swallow a Ctrl-C. Workers are daemons: they end with the program.
 """
 
 from __future__ import annotations
@@ -148,9 +150,6 @@ class CandidateSolver:
             if proc.is_alive():
                 proc.terminate()
         self._conns, self._procs = [], []
-
-    def __del__(self):
-        self.close()
 
     def __getstate__(self):  # a pickled copy gets no processes
         return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0,
