@@ -4,6 +4,7 @@ WebSocket to FakeJackalLab, which simulates the robots and the VICON."""
 import _thread
 import gc
 import math
+import signal
 import threading
 import time
 from pathlib import Path
@@ -284,11 +285,15 @@ def test_ctrl_c_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
             time.sleep(0.01)
 
     gc.collect()  # earlier tests' garbage: a finalizer run mid-run could swallow the Ctrl-C
+    # A process started in the background of a non-interactive shell inherits SIGINT ignored,
+    # and then interrupt_main does nothing: give this test Python's own Ctrl-C handler.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     threading.Thread(target=press_ctrl_c, daemon=True).start()
     try:
         result = run_on_jackals(scenario, tmp_path / "run.mcap")
     finally:
         done.set()
+        signal.signal(signal.SIGINT, previous)
     assert result.termination == "interrupted" and 1.5 < result.sim_time < 4.0
     assert max(r.v for r in rig.commands(R1_CMD)) > 0.0
     assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
@@ -331,7 +336,6 @@ def test_cli_reports_a_missing_server_and_a_bad_plant_option_in_one_line(capsys)
 
 def test_sigusr1_re_arms_after_the_cause_is_fixed(lab):
     import os
-    import signal
 
     from drake_homogame.hardware.fleet import operator_rearm
 
