@@ -2,7 +2,6 @@
 WebSocket to FakeJackalLab, which simulates the robots and the VICON."""
 
 import _thread
-import gc
 import math
 import signal
 import threading
@@ -284,7 +283,6 @@ def test_ctrl_c_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
                 return
             time.sleep(0.01)
 
-    gc.collect()  # earlier tests' garbage: a finalizer run mid-run could swallow the Ctrl-C
     # A process started in the background of a non-interactive shell inherits SIGINT ignored,
     # and then interrupt_main does nothing: give this test Python's own Ctrl-C handler.
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)

@@ -10,8 +10,9 @@ solve the others. The workers start with the solver, which waits until they are 
 worker that dies — or never starts: a script that spawns processes needs
 ``if __name__ == "__main__":`` — is dropped with one warning, and its candidates are solved
 in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
-for a diagram it built); there is no ``__del__``: a finalizer run by the garbage collector in
-the middle of a run can swallow a Ctrl-C. Workers are daemons: they end with the program.
+for a diagram it built); there is no ``__del__``: run by the garbage collector in the middle
+of a real-time run, its joins could stall a tick. Workers are daemons: they end with the
+program.
 """
 
 from __future__ import annotations
