@@ -150,3 +150,14 @@ def test_simulate_stops_its_worker_processes(crossing):
     result = simulate(crossing)
     assert len(result.times) > 1
     assert len(multiprocessing.active_children()) == before
+
+
+def test_a_qp_with_every_coupling_row_screened_out_still_solves(crossing):
+    crossing.game.rti_qp_solver = "piqp"
+    rti = SqpRtiOcp(2, crossing.control, crossing.limits, crossing.weights, crossing.game, "homotopy")
+    T = crossing.control.horizon
+    x0 = np.array([[0.0, 0.0, 0.0], [0.0, 20.0, 0.0]])   # 20 m apart, side by side
+    refs = np.stack([np.column_stack([np.linspace(0, 2, T + 1), np.full(T + 1, y)]) for y in (0.0, 20.0)])
+    sol = rti.solve(x0, refs, *rti.guess_from_references(x0, refs))
+    assert rti.last_rows == (0, 2 * T)
+    assert sol.success and sol.states[0, -1, 0] > 1.5   # drives along its reference
