@@ -263,8 +263,11 @@ class SqpRtiOcp:
 
     def violation(self, X: np.ndarray, references: np.ndarray, margins: list) -> float:
         """Largest violation of the nonlinear coupling constraints."""
+        return self._worst_violation(self.coupling_values(X, references, margins))
+
+    def _worst_violation(self, values: list) -> float:
         worst = 0.0
-        for c, _, _, bound in self.coupling_values(X, references, margins):
+        for c, _, _, bound in values:
             v = (bound - c) if self.coupling == "distance" else (c - bound)
             worst = max(worst, float(np.max(v, initial=0.0)))
         return worst
@@ -283,13 +286,16 @@ class SqpRtiOcp:
         margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
         violation = np.inf
         steps = max(1, self.game.rti_iterations if max_steps is None else max_steps)
+        values = None  # the coupling values at Xb, when the check after a step computed them
         for step in range(steps):
-            status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins)
+            status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins, values)
+            values = None
             if status not in STATUS_SOLVED or not np.all(np.isfinite(Xb)):
                 break
             self.last_slack = slack  # the L1 slacks of the last QP (for diagnostics and tests)
             if self.game.rti_early_exit or step == steps - 1:  # else only the last is checked
-                previous, violation = violation, self.violation(Xb, references, margins)
+                values = self.coupling_values(Xb, references, margins)  # the next step's too
+                previous, violation = violation, self._worst_violation(values)
                 if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
                     break  # the nonlinear check passes: no further step this tick
                 if self.game.rti_early_exit and violation > self.game.rti_min_contraction * previous:
@@ -299,7 +305,8 @@ class SqpRtiOcp:
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
         return OcpSolution(ok, 0 if ok else -2, float(cost), Xb, Ub, elapsed, self.solver_name)
 
-    def _step(self, x_init, references, Xb, Ub, margins):
+    def _step(self, x_init, references, Xb, Ub, margins, values=None):
+        """One QP step around (Xb, Ub); ``values``: ``coupling_values`` at Xb, if known."""
         N, T = self.num_agents, self.horizon
         vals = self._vals
         l, u = self._l, self._u
@@ -320,7 +327,9 @@ class SqpRtiOcp:
         rp = self._rows["pair"]
         pair_vals = []
         keep = np.ones((len(self.pairs), T), bool)
-        for n, (c, ji, jj, bound) in enumerate(self.coupling_values(Xb, references, margins)):
+        if values is None:
+            values = self.coupling_values(Xb, references, margins)
+        for n, (c, ji, jj, bound) in enumerate(values):
             # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
             if self.coupling == "distance":
                 keep[n] = np.sqrt(c) - np.sqrt(bound) < self.game.rti_screen_distance
