@@ -62,7 +62,7 @@ def _run_simulation(job: dict) -> dict:
 def _run_prefilter_rank(job: dict) -> dict:
     from .benchmarks import planning_configuration
     from .config import Scenario
-    from .game.homotopy_game import HomotopyGame
+    from .game.homotopy_game import HomotopyGame, solve_candidate
     from .homotopy import plan_all, prefilter_top_k
     from .scenarios import random_agents
 
@@ -79,9 +79,8 @@ def _run_prefilter_rank(job: dict) -> dict:
     ranked = prefilter_top_k(per_agent, s.prefilter, c.dt, k=int(np.prod([len(p) for p in per_agent])))
     game = HomotopyGame(s)
     costs = []
-    for cand in ranked:
-        refs = game.references(x, cand)
-        sol = game.ocp.solve(x, refs, *game.ocp.guess_from_references(x, refs))
+    for cand in ranked:  # open loop from the references (no cached plan)
+        sol = solve_candidate(game.ocp, c, x, [p.points for p in cand.paths], None, ())
         costs.append(sol.cost if sol.success else float("inf"))
     costs = np.array(costs)
     best = int(np.argmin(costs)) if np.isfinite(costs).any() else -1
