@@ -91,6 +91,11 @@ class GameConfig:
     Optimality 1e-2 would halve the homotopy game's time again, but makes the baseline game
     fail most ticks on the default crossing, so both games keep 1e-3.
 
+    ``replay_tolerance`` [m]: on a tick whose solves all fail, the previous plan's next
+    control is applied only if the rest of that plan, rolled out from the current states,
+    keeps every pair of game-driven agents within that of the game's separation (1 m; a pair
+    already closer: no closer than now); otherwise the robots brake (``game/mpc.py``).
+
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
     the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
@@ -102,8 +107,10 @@ class GameConfig:
     agents (Algorithm 1) for the planner. Real-time settings (issue 8): ``rti_screen_distance``
     leaves coupling rows inactive by more than that [m] out of the QP; ``rti_min_contraction``
     gives a candidate up for this tick once a step shrinks its violation by less than that
-    factor; a failed candidate's class gets ``rti_retry_steps`` steps from its last iterate at
-    the next tick (0: restart it from its references).
+    factor, and ``rti_give_up_violation`` once a step leaves it above that [m] (at N = 6,
+    15 % fewer QPs a tick; few candidates that far off pass within the tick's three steps);
+    a failed candidate's class gets ``rti_retry_steps`` steps from its last iterate at the
+    next tick (0: restart it from its references).
     """
 
     solver: str = "snopt"
@@ -124,6 +131,8 @@ class GameConfig:
     rti_early_exit: bool = True
     rti_screen_distance: float = 1.5
     rti_min_contraction: float = 0.5
+    rti_give_up_violation: float = 1.0
+    replay_tolerance: float = 0.1
     rti_retry_steps: int = 1
 
 
@@ -426,6 +435,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"game.parallel_candidates: must be 0 or more, got {game.parallel_candidates}")
     if game.rti_retry_steps < 0:
         raise ScenarioError(f"game.rti_retry_steps: must be 0 or more, got {game.rti_retry_steps}")
+    if game.replay_tolerance < 0:
+        raise ScenarioError(f"game.replay_tolerance: must be 0 or more, got {game.replay_tolerance}")
     if game.rti_qp_solver not in RTI_QP_SOLVERS:
         raise ScenarioError(f"game.rti_qp_solver: unknown QP solver {game.rti_qp_solver!r} "
                             f"(choose from {', '.join(RTI_QP_SOLVERS)})")
@@ -435,7 +446,7 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",
                   "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance",
-                  "rti_screen_distance", "rti_min_contraction"):
+                  "rti_screen_distance", "rti_min_contraction", "rti_give_up_violation"):
         _require_positive(getattr(game, field), f"game.{field}")
     orca = scenario.orca
     for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",

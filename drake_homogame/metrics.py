@@ -12,7 +12,7 @@ import numpy as np
 TIMING_FIELDS = ("planner_ms", "prefilter_ms", "game_ms", "orca_ms", "total_ms")
 
 
-def _pair_distances(states: np.ndarray) -> np.ndarray:
+def pair_distances(states: np.ndarray) -> np.ndarray:
     """Centre distances (S, pairs) from states (S, N, 3)."""
     pairs = list(combinations(range(states.shape[1]), 2))
     if not pairs:
@@ -23,7 +23,7 @@ def _pair_distances(states: np.ndarray) -> np.ndarray:
 
 def count_collisions(states: np.ndarray, robot_radius: float) -> int:
     """Number of times a pair of robots comes into contact (centre distance < 2 r)."""
-    inside = _pair_distances(states) < 2.0 * robot_radius
+    inside = pair_distances(states) < 2.0 * robot_radius
     entering = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
     return int(np.count_nonzero(entering))
 
@@ -57,7 +57,7 @@ def compute_metrics(result) -> dict:
             "completion_time": float(times[end]) if reached else None,
             "path_length": path,
         })
-    d = _pair_distances(states)
+    d = pair_distances(states)
     collisions = count_collisions(states, sim.robot_radius)
     diag = result.diagnostics
     failures = int(diag["failures"][-1]) if "failures" in diag and len(diag["failures"]) else 0

@@ -59,6 +59,8 @@ BAD = [
     (TWO + "control: {horizon: 2.5}\n", "control.horizon: expected an integer, got 2.5"),
     (TWO + "game: {rti_screen_distance: 0}\n", "game.rti_screen_distance: must be positive, got 0.0"),
     (TWO + "game: {rti_retry_steps: -1}\n", "game.rti_retry_steps: must be 0 or more, got -1"),
+    (TWO + "game: {replay_tolerance: -0.1}\n", "game.replay_tolerance: must be 0 or more, got -0.1"),
+    (TWO + "game: {rti_give_up_violation: -0.5}\n", "game.rti_give_up_violation: must be positive, got -0.5"),
     (TWO.replace("start: [0.0, 0.0, 0.0]", "start: [0.0, 0.0]"), "agents[0].start: expected [x, y, theta], got [0.0, 0.0]"),
     ("agents: [{name: A, start: [0, 0, 0], goal: [4, 0]\n", "<string>: malformed YAML at line 2, column 1"),
     ("- just\n- a list\n", "<string>: expected a mapping at the top level"),

@@ -21,3 +21,32 @@ def test_forced_solver_failures_are_counted_and_the_run_completes(crossing, tmp_
     np.testing.assert_allclose(result.states[-1, :, :2], result.states[0, :, :2], atol=1e-9)
     gif = animate_trajectories(result, tmp_path / "run.gif", max_frames=5)
     assert gif.read_bytes()[:6] == b"GIF89a"
+
+
+def _head_on_plan(T: int, speed: float):
+    """Two robots 4 m apart on the x axis, planned to drive toward each other at ``speed``."""
+    from drake_homogame.game.mpc import PlanMemory
+
+    commands = np.zeros((2, T, 2))
+    commands[:, :, 0] = speed
+    states = np.zeros((2, T + 1, 3))   # only the commands are replayed
+    return PlanMemory(True, 0, states, commands)
+
+
+def test_a_failed_tick_replays_the_previous_plan_only_while_it_keeps_the_robots_apart(crossing):
+    """mpc.fallback_tick: the previous plan's next control while the rest of it, rolled out
+    from the current states, keeps the driven robots apart; a plan that would drive them into
+    each other is not replayed: they brake."""
+    from drake_homogame.game.mpc import fallback_tick
+
+    limits, dt, T = crossing.limits, 0.1, 40
+    x = np.array([[-2.0, 0.0, 0.0], [2.0, 0.0, np.pi]])
+    slow = fallback_tick(_head_on_plan(T, 0.1), limits, None, x, dt, 1.0, 0.1)   # 3.2 m apart at the end
+    assert slow.fallback == "previous-plan" and slow.command[0, 0] == 0.1
+    fast = fallback_tick(_head_on_plan(T, 0.5), limits, None, x, dt, 1.0, 0.1)   # 0.1 m apart at the end
+    assert fast.fallback == "brake" and np.all(fast.command == 0.0)
+    assert not fast.memory.valid   # nothing left to replay at the next failed tick
+    # A scripted robot's part of the plan is only the game's guess: braking for it would leave
+    # the driven robot standing in its way.
+    other = fallback_tick(_head_on_plan(T, 0.5), limits, None, x, dt, 1.0, 0.1, driven=[True, False])
+    assert other.fallback == "previous-plan"

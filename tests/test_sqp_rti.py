@@ -161,3 +161,86 @@ def test_a_qp_with_every_coupling_row_screened_out_still_solves(crossing):
     sol = rti.solve(x0, refs, *rti.guess_from_references(x0, refs))
     assert rti.last_rows == (0, 2 * T)
     assert sol.success and sol.states[0, -1, 0] > 1.5   # drives along its reference
+
+
+def test_a_candidate_left_far_from_feasible_is_given_up_for_the_tick():
+    """rti_give_up_violation: a step that leaves the nonlinear violation above it ends the
+    candidate's tick (its iterate is returned for the next tick); below it, the steps go on."""
+    from drake_homogame.game.homotopy_game import HomotopyGame
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import along_straight_lines, random_scenario
+
+    scenario = random_scenario(6, 0)
+    scenario.game.solver = "sqp-rti"
+    scenario.game.rti_give_up_violation = 1e9   # off
+    game = HomotopyGame(scenario)
+    ocp = game.ocp
+    x = np.array([a.start for a in scenario.agents], float)
+    x[:, :2] = along_straight_lines(scenario.agents, 0.25)
+    c = scenario.control
+    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
+                         scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    tol = scenario.game.rti_violation_tolerance
+    for candidate in plan.top:   # one whose first step does not pass the check, the next does
+        refs = game.references(x, candidate)
+        guess = ocp.guess_from_references(x, refs)
+        one = ocp.solve(x, refs, *guess, max_steps=1)
+        v1 = ocp.last_violation
+        full = ocp.solve(x, refs, *guess)
+        if v1 > tol and ocp.last_steps >= 2:
+            break
+    else:
+        pytest.fail("no candidate needs more than one step")
+    steps_full = ocp.last_steps
+    scenario.game.rti_give_up_violation = (tol + v1) / 2   # the first step leaves more
+    given_up = ocp.solve(x, refs, *guess)
+    assert ocp.last_steps == 1 and not given_up.success
+    np.testing.assert_allclose(given_up.states, one.states)   # the iterate, for the next tick
+    scenario.game.rti_give_up_violation = 2 * v1             # the first step leaves less
+    again = ocp.solve(x, refs, *guess)
+    assert ocp.last_steps == steps_full and again.success == full.success
+    np.testing.assert_allclose(again.states, full.states)
+
+
+def test_the_nonlinear_check_covers_every_ordered_pair(crossing):
+    """SqpRtiOcp.violation (all pairs at once) is the worst g_h^{ij}_k of the per-pair function."""
+    from drake_homogame.game.ocp import homotopy_constraint_values
+
+    rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "homotopy")
+    T = crossing.control.horizon
+    rng = np.random.default_rng(0)
+    X = np.concatenate([rng.uniform(-2, 2, (3, T + 1, 2)), np.zeros((3, T + 1, 1))], axis=2)
+    refs = rng.uniform(-2, 2, (3, T + 1, 2))
+    margins = rng.uniform(0.5, 1.0, (len(rti.pairs), T))
+    worst = max(homotopy_constraint_values(X[i, 1:, :2], X[j, 1:, :2], refs[i, 1:], m, 1e-6)[0].max()
+                for (i, j), m in zip(rti.pairs, margins))
+    assert worst > 0 and rti.violation(X, refs, margins) == pytest.approx(worst, rel=1e-12)
+
+
+def test_after_a_tick_where_every_candidate_fails_the_next_continues_from_its_iterates(crossing):
+    """SQP-RTI iterates across ticks through failed ticks too: after a tick where every
+    candidate failed, the memory holds that tick's iterates (not an older tick's plans), so
+    each class's retry starts where it stopped instead of repeating the same step."""
+    from drake_homogame.game.homotopy_game import HomotopyGame
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import along_straight_lines
+
+    crossing.game.solver = "sqp-rti"
+    crossing.game.rti_violation_tolerance = 1e-12   # no step passes the check
+    game = HomotopyGame(crossing)
+    x = np.array([a.start for a in crossing.agents])
+    x[:, :2] = along_straight_lines(crossing.agents, 0.3)
+    c = crossing.control
+    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in crossing.agents]),
+                         crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    solved = len(plan.top[:game.K])
+    memory = game.initial_memory()
+    iterates = []
+    for _ in range(2):
+        _, memory, diag = game.step(x, memory, plan)
+        assert diag["solved"] == 0 and diag["failures"] == 1
+        m = game._packer.unpack(memory)
+        assert m["cache_age"][0] == 0 and m["cache_valid"].sum() == solved
+        assert np.all(m["cache_failed"][:solved] == 1)
+        iterates.append(m["cache_commands"][:solved].copy())
+    assert not np.allclose(iterates[0], iterates[1])   # the second tick stepped on from the first

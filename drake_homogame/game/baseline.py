@@ -53,7 +53,8 @@ class BaselineGame:
     def step(self, x: np.ndarray, memory: np.ndarray, plan=None):
         s = self.scenario
         previous = PlanMemory.from_arrays(self._packer.unpack(memory))
-        tick = receding_horizon_tick(x, previous, s.limits, s.control.dt, self.solve)
+        tick = receding_horizon_tick(x, previous, s.limits, s.control.dt, self.solve,
+                                     s.game.min_distance, s.game.replay_tolerance, s.game_driven())
         diag = {"game_ms": 1e3 * tick.solution.solve_time,
                 "status": float(tick.solution.status),
                 "solved": float(tick.solved),

@@ -13,7 +13,7 @@ least the best cost found so far is not solved (Phi_h >= 0: it cannot win). Each
 warm-started from last tick's solution of the same joint class when there is one, else from
 its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
 continues from it at the next tick with ``game.rti_retry_steps`` QP steps (iterating across
-ticks, instead of restarting every tick). Infeasible candidates are skipped; if all fail, the
+ticks, instead of restarting every tick; after a tick where every candidate failed too). Infeasible candidates are skipped; if all fail, the
 MPC falls back (``mpc.fallback_tick``).
 """
 
@@ -114,6 +114,22 @@ class HomotopyGame:
         """The joint class as an (N, N-1) array of codes."""
         return np.array([p.codes for p in candidate.paths], dtype=float)
 
+    def _cache(self, classes, solutions, iterates) -> dict:
+        """This tick's plan per joint class (warm starts for the next tick): the solutions, and
+        with SQP-RTI the last iterates of failed candidates (``cache_failed``)."""
+        N, T, K = self.num_agents, self.horizon, self.K
+        cache = {"cache_age": [0.0], "cache_valid": np.zeros(K), "cache_failed": np.zeros(K),
+                 "cache_class": np.zeros((K, N, N - 1)), "cache_states": np.zeros((K, N, T + 1, 3)),
+                 "cache_commands": np.zeros((K, N, T, 2))}
+        for k, (sol, it) in enumerate(zip(solutions, iterates)):
+            if sol is not None or it is not None:
+                cache["cache_valid"][k] = 1.0
+                cache["cache_failed"][k] = float(sol is None)
+                cache["cache_class"][k] = classes[k]
+                cache["cache_states"][k] = (sol or it).states
+                cache["cache_commands"][k] = (sol or it).commands
+        return cache
+
     def step(self, x: np.ndarray, memory: np.ndarray, plan):
         s = self.scenario
         K = self.K
@@ -174,9 +190,15 @@ class HomotopyGame:
                 **{f"status_{k}": float(statuses[k]) for k in range(K)}}
 
         if feasible == 0:
-            tick = fallback_tick(previous, s.limits, None)
+            tick = fallback_tick(previous, s.limits, None, x, s.control.dt,
+                                 s.homotopy.beta_o * s.homotopy.r_o, s.game.replay_tolerance,
+                                 s.game_driven())
             m_new = dict(m, **tick.memory.as_arrays())
-            m_new["cache_age"] = [cache_age + 1]
+            if any(it is not None for it in iterates):
+                # SQP-RTI: the next tick continues from this tick's iterates, not last success's
+                m_new.update(self._cache(classes, solutions, iterates))
+            else:
+                m_new["cache_age"] = [cache_age + 1]
             diag.update(status=float(statuses[0]) if candidates else 0.0, solved=0.0,
                         failures=1.0, class_switches=0.0, selected=-1.0,
                         **dict.fromkeys(self.class_fields, np.nan))
@@ -187,22 +209,9 @@ class HomotopyGame:
         selected = classes[best]
         switches = 0 if previous_class is None else int(
             sum(tuple(a) != tuple(b) for a, b in zip(selected, previous_class)))
-        cache_valid = np.zeros(K)
-        cache_class = np.zeros_like(m["cache_class"])
-        cache_states = np.zeros_like(m["cache_states"])
-        cache_commands = np.zeros_like(m["cache_commands"])
-        cache_failed = np.zeros(K)
-        for k, (sol, it) in enumerate(zip(solutions, iterates)):
-            if sol is not None or it is not None:
-                cache_valid[k] = 1.0
-                cache_failed[k] = float(sol is None)
-                cache_class[k] = classes[k]
-                cache_states[k] = (sol or it).states
-                cache_commands[k] = (sol or it).commands
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
-            cache_age=[0.0], cache_valid=cache_valid, cache_class=cache_class,
-            cache_states=cache_states, cache_commands=cache_commands, cache_failed=cache_failed)
+            **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best),
                     **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))

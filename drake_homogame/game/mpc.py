@@ -2,8 +2,9 @@
 
 One tick: warm-start from the previous plan shifted by the ticks since it was solved, solve,
 apply u_0 (zero-order hold). A failed solve never crashes the run: the controller falls back
-to the previous plan, shifted (its control for this instant), else brakes (v = 0, omega = 0
-clipped to the bounds), and the failure is counted.
+to the previous plan, shifted (its control for this instant), as long as the rest of that
+plan, rolled out from the current states, keeps the robots apart (``replay_is_safe``); else
+it brakes (v = 0, omega = 0 clipped to the bounds). The failure is counted.
 
 The controller's memory lives in the MPC system's discrete state, so it is packed into one
 flat vector (:class:`Packer`).
@@ -13,12 +14,13 @@ from __future__ import annotations
 
 import dataclasses as dc
 from math import prod
-from typing import Callable, Optional
+from typing import Callable, Optional, Sequence
 
 import numpy as np
 
 from ..config import LimitsConfig
 from ..dynamics import rollout
+from ..metrics import pair_distances
 from .ocp import OcpSolution
 
 
@@ -98,11 +100,31 @@ class TickResult:
     fallback: str            # "", "previous-plan" or "brake"
 
 
-def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution]) -> TickResult:
-    """No usable solution this tick: the previous plan's control for now, else brake."""
+def replay_is_safe(x_init: np.ndarray, commands: np.ndarray, dt: float, separation: float,
+                   tolerance: float) -> bool:
+    """Would ``commands`` (N, k, 2), replayed from the current states, keep every pair of robots
+    at least ``separation`` apart (a pair already closer: no closer than now), to ``tolerance``?
+    An accepted plan can fail this: SQP-RTI's check is on its linearized states, and on
+    hardware, or with an agent that does not follow the game, the states drift from the plan."""
+    if commands.shape[0] < 2 or commands.shape[1] == 0:
+        return True
+    d = pair_distances(rollout(x_init, commands, dt).swapaxes(0, 1))   # (k+1, pairs)
+    return bool(np.all(d[1:] >= np.minimum(separation, d[0]) - tolerance))
+
+
+def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution],
+                  x_init: np.ndarray, dt: float, separation: float, tolerance: float,
+                  driven: Optional[Sequence[bool]] = None) -> TickResult:
+    """No usable solution this tick: the previous plan's control for now, if the rest of the
+    plan is safe to replay from ``x_init`` (``replay_is_safe``, over the pairs of agents the
+    game drives: ``driven``, default all), else brake. An agent the game does not drive (a
+    scripted one) is left out: its part of the plan is only a prediction, and braking for it
+    would leave the others standing in its way."""
     N, T = memory.commands.shape[:2]
     age = memory.age + 1
-    if memory.valid and age < T:
+    mine = np.ones(N, bool) if driven is None else np.asarray(driven, bool)
+    if (memory.valid and age < T
+            and replay_is_safe(x_init[mine], memory.commands[mine, age:], dt, separation, tolerance)):
         command = np.clip(memory.commands[:, age],
                           [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
         return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
@@ -116,8 +138,9 @@ def success_tick(solution: OcpSolution) -> TickResult:
 
 
 def receding_horizon_tick(x_init: np.ndarray, memory: PlanMemory, limits: LimitsConfig,
-                          dt: float, solve: Callable[[np.ndarray, Optional[tuple]], OcpSolution]
-                          ) -> TickResult:
+                          dt: float, solve: Callable[[np.ndarray, Optional[tuple]], OcpSolution],
+                          separation: float, tolerance: float,
+                          driven: Optional[Sequence[bool]] = None) -> TickResult:
     """One MPC tick around ``solve(x_init, warm_start_or_None)`` (None: start from references)."""
     warm = (shifted_guess(memory.states, memory.commands, x_init, memory.age + 1, dt)
             if memory.valid else None)
@@ -128,4 +151,4 @@ def receding_horizon_tick(x_init: np.ndarray, memory: PlanMemory, limits: Limits
         solution = dc.replace(retry, solve_time=retry.solve_time + solution.solve_time)
     if solution.success:
         return success_tick(solution)
-    return fallback_tick(memory, limits, solution)
+    return fallback_tick(memory, limits, solution, x_init, dt, separation, tolerance, driven)

@@ -120,9 +120,10 @@ def _pair_pattern(horizon: int):
 
 
 def distance_constraint_values(p_i: np.ndarray, p_j: np.ndarray):
-    """g_b: ||p^i_k - p^j_k||^2 for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j)."""
+    """g_b: ||p^i_k - p^j_k||^2 for arrays of positions (..., T, 2) (leading axes: pairs);
+    returns (g, dg/dp_i, dg/dp_j)."""
     e = p_i - p_j
-    return np.einsum("ij,ij->i", e, e), 2 * e, -2 * e
+    return np.einsum("...j,...j->...", e, e), 2 * e, -2 * e
 
 
 def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp: np.ndarray) -> list:
@@ -149,21 +150,22 @@ def _distance_callback(horizon: int):
 
 def homotopy_constraint_values(p_i: np.ndarray, p_j: np.ndarray, tau_i: np.ndarray,
                                beta_r, eps: float):
-    """g_h^{ij}_k for arrays of positions (T, 2); returns (g, dg/dp_i, dg/dp_j).
+    """g_h^{ij}_k for arrays of positions (..., T, 2) (leading axes: pairs); returns
+    (g, dg/dp_i, dg/dp_j).
 
-    ``beta_r`` is the margin beta_o r_o, a scalar or one value per k.
+    ``beta_r`` is the margin beta_o r_o, a scalar or one value per k (per pair and k).
     """
     beta_r = np.asarray(beta_r, dtype=float)
     d = p_j - tau_i
-    n = np.linalg.norm(d, axis=1)
+    n = np.sqrt(np.einsum("...j,...j->...", d, d))
     q = n + eps
-    a = d / q[:, None]
+    a = d / q[..., None]
     e = p_i - p_j
-    g = np.einsum("ij,ij->i", a, e) + beta_r * np.einsum("ij,ij->i", a, a)
+    g = np.einsum("...j,...j->...", a, e) + beta_r * np.einsum("...j,...j->...", a, a)
     # dA/dd = I/q - d d^T / (n q^2)  (symmetric); dg/dA = e + 2 beta_r A.
     w = e + 2.0 * (beta_r[..., None] if beta_r.ndim else beta_r) * a
     n_safe = np.maximum(n, 1e-12)
-    dg_dd = w / q[:, None] - d * (np.einsum("ij,ij->i", d, w) / (n_safe * q * q))[:, None]
+    dg_dd = w / q[..., None] - d * (np.einsum("...j,...j->...", d, w) / (n_safe * q * q))[..., None]
     return g, a, -a + dg_dd
 
 

@@ -8,7 +8,16 @@ so that no linearization is ever infeasible. After the step the nonlinear coupli
 violation is checked: a step that leaves the true constraints violated by more than
 ``game.rti_violation_tolerance`` counts as a failed solve. Up to ``game.rti_iterations`` steps
 a tick (with ``rti_early_exit``: stop once the check passes, and give up once a step shrinks
-the violation by less than ``rti_min_contraction``).
+the violation by less than ``rti_min_contraction`` or leaves it above
+``rti_give_up_violation`` metres).
+
+The check is on the QP's states, which satisfy the dynamics as linearized: the plan's controls
+rolled out land elsewhere by the linearization error (second order in the step; at the
+applied u_0, one step from the measured state, negligible). Checking the rollout instead
+(with a line search on the controls) was tried: Table I 99/100 with 640 failure ticks
+against 100/100 with 250. Where the difference matters, a failed tick replaying an old
+plan open loop, ``mpc.fallback_tick`` rolls the plan out and brakes instead when it would
+bring robots together.
 
 Constraint screening: a coupling row already satisfied by more than
 ``game.rti_screen_distance`` metres at the linearization point is left out of the QP (at
@@ -64,6 +73,8 @@ class SqpRtiOcp:
         self.pairs = [(i, j) for i in range(N) for j in range(N)
                       if i != j and (coupling == "homotopy" or i < j)]
         P_ = len(self.pairs)
+        self._pair_i = np.array([i for i, _ in self.pairs], int)
+        self._pair_j = np.array([j for _, j in self.pairs], int)
         nxu = 3 * (T + 1) + 2 * T
         self.nx = N * nxu
         self.nz = self.nx + P_ * T
@@ -83,6 +94,8 @@ class SqpRtiOcp:
             diag[U[:, 0]] += 2.0 * weights.w_v
             diag[U[:, 1]] += 2.0 * weights.w_omega
         self._P = sparse.diags(diag).tocsc()
+        self._position_index = np.stack([self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)[:, :2]
+                                         for i in range(N)])  # z index of p^i_k, (N, T+1, 2)
         self._q = np.zeros(self.nz)
         self._q[self.nx:] = game.rti_slack_penalty
 
@@ -156,6 +169,7 @@ class SqpRtiOcp:
             self._setup_piqp(np.array(rows), np.array(cols))
         self._y = None
         self.last_slack = np.zeros(self.nz - self.nx)
+        self.last_steps, self.last_violation = 0, np.inf
 
     def _setup_piqp(self, rows: np.ndarray, cols: np.ndarray) -> None:
         """PIQP's form: A z = b (initial state, dynamics), h_l <= G z <= h_u (coupling rows),
@@ -248,29 +262,24 @@ class SqpRtiOcp:
         U = np.stack([z[self._u_base[i]:self._u_base[i] + 2 * T].reshape(T, 2) for i in range(self.num_agents)])
         return X, U
 
-    def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: list):
-        """Per pair: constraint values c (T,), Jacobians wrt p_i, p_j (T, 2), and the bound:
-        distance c = |p_i - p_j|^2 >= margin^2, homotopy c = g_h <= 0 (margin inside g_h)."""
-        out = []
-        for (i, j), margin in zip(self.pairs, margins):
-            pi, pj = X[i, 1:, :2], X[j, 1:, :2]
-            if self.coupling == "distance":
-                out.append((*distance_constraint_values(pi, pj), margin ** 2))
-            else:
-                g, dgi, dgj = homotopy_constraint_values(pi, pj, references[i, 1:], margin, self.epsilon)
-                out.append((g, dgi, dgj, np.zeros_like(g)))
-        return out
+    def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: np.ndarray):
+        """All pairs at once: constraint values c (P, T), Jacobians wrt p_i, p_j (P, T, 2), and
+        the bound (P, T): distance c = |p_i - p_j|^2 >= margin^2, homotopy c = g_h <= 0
+        (margin inside g_h)."""
+        pi, pj = X[self._pair_i, 1:, :2], X[self._pair_j, 1:, :2]
+        if self.coupling == "distance":
+            return (*distance_constraint_values(pi, pj), margins ** 2)
+        g, dgi, dgj = homotopy_constraint_values(pi, pj, references[self._pair_i, 1:], margins, self.epsilon)
+        return g, dgi, dgj, np.zeros_like(g)
 
-    def violation(self, X: np.ndarray, references: np.ndarray, margins: list) -> float:
+    def violation(self, X: np.ndarray, references: np.ndarray, margins) -> float:
         """Largest violation of the nonlinear coupling constraints."""
-        return self._worst_violation(self.coupling_values(X, references, margins))
+        return self._worst_violation(self.coupling_values(X, references, np.asarray(margins, float)))
 
-    def _worst_violation(self, values: list) -> float:
-        worst = 0.0
-        for c, _, _, bound in values:
-            v = (bound - c) if self.coupling == "distance" else (c - bound)
-            worst = max(worst, float(np.max(v, initial=0.0)))
-        return worst
+    def _worst_violation(self, values: tuple) -> float:
+        c, _, _, bound = values
+        v = (bound - c) if self.coupling == "distance" else (c - bound)
+        return float(np.max(v, initial=0.0))
 
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
@@ -283,11 +292,12 @@ class SqpRtiOcp:
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
-        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
+        margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._ramp))
         violation = np.inf
         steps = max(1, self.game.rti_iterations if max_steps is None else max_steps)
         values = None  # the coupling values at Xb, when the check after a step computed them
         for step in range(steps):
+            self.last_steps = step + 1  # QP steps of the last solve (diagnostics and tests)
             status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins, values)
             values = None
             if status not in STATUS_SOLVED or not np.all(np.isfinite(Xb)):
@@ -298,8 +308,10 @@ class SqpRtiOcp:
                 previous, violation = violation, self._worst_violation(values)
                 if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
                     break  # the nonlinear check passes: no further step this tick
-                if self.game.rti_early_exit and violation > self.game.rti_min_contraction * previous:
+                if self.game.rti_early_exit and (violation > self.game.rti_min_contraction * previous
+                                                 or violation > self.game.rti_give_up_violation):
                     break  # not converging fast enough to pass this tick: give up the candidate
+        self.last_violation = violation  # after the last checked step (inf: none checked)
         elapsed = time.perf_counter() - start
         ok = status in STATUS_SOLVED and violation <= self.game.rti_violation_tolerance
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
@@ -323,33 +335,29 @@ class SqpRtiOcp:
         rhs = nxt - np.einsum("ntab,ntb->nta", jx, Xb[:, :-1]) - np.einsum("ntab,ntb->nta", ju, Ub)
         rd = self._rows["dyn"]
         l[rd:rd + 3 * N * T] = u[rd:rd + 3 * N * T] = rhs.reshape(-1)
-        # coupling
-        rp = self._rows["pair"]
-        pair_vals = []
-        keep = np.ones((len(self.pairs), T), bool)
+        # coupling, every pair at once (rows pair-major, then k; entries p_i, p_j, slack)
+        rp, rs = self._rows["pair"], self._rows["slack"]
         if values is None:
             values = self.coupling_values(Xb, references, margins)
-        for n, (c, ji, jj, bound) in enumerate(values):
-            # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
-            if self.coupling == "distance":
-                keep[n] = np.sqrt(c) - np.sqrt(bound) < self.game.rti_screen_distance
-            else:
-                keep[n] = bound - c < self.game.rti_screen_distance
-            i, j = self.pairs[n]
-            e = np.concatenate([ji, jj, np.full((T, 1), self._slack_sign)], axis=1)   # (T, 5)
-            pair_vals.append(e.reshape(-1))
-            lin = c - np.einsum("kc,kc->k", ji, Xb[i, 1:, :2]) - np.einsum("kc,kc->k", jj, Xb[j, 1:, :2])
-            rows = slice(rp + n * T, rp + (n + 1) * T)
-            if self.coupling == "distance":
-                l[rows], u[rows] = bound - lin, np.inf
-            else:
-                l[rows], u[rows] = -np.inf, bound - lin
-        vals[self._pair_start:self._pair_end] = np.concatenate(pair_vals)
+        c, ji, jj, bound = values
+        # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
+        if self.coupling == "distance":
+            keep = np.sqrt(c) - np.sqrt(bound) < self.game.rti_screen_distance
+        else:
+            keep = bound - c < self.game.rti_screen_distance
+        P_ = len(self.pairs)
+        ent = np.empty((P_, T, 5))
+        ent[..., 0:2], ent[..., 2:4], ent[..., 4] = ji, jj, self._slack_sign
+        vals[self._pair_start:self._pair_end] = ent.reshape(-1)
+        lin = (c - np.einsum("pkc,pkc->pk", ji, Xb[self._pair_i, 1:, :2])
+               - np.einsum("pkc,pkc->pk", jj, Xb[self._pair_j, 1:, :2]))
+        if self.coupling == "distance":
+            l[rp:rs], u[rp:rs] = (bound - lin).reshape(-1), np.inf
+        else:
+            l[rp:rs], u[rp:rs] = -np.inf, (bound - lin).reshape(-1)
         # references in the cost
         q = self._q.copy()
-        for i in range(N):
-            X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
-            q[X[:, :2].reshape(-1)] = (-2.0 * self._wk * references[i]).reshape(-1)
+        q[self._position_index] = -2.0 * self._wk * references
         self.last_rows = (int(keep.sum()), keep.size)  # coupling rows in the QP / in all
         status, z = self._solve_qp(q, self._pack(Xb, Ub), keep.reshape(-1))
         if z is None:
