@@ -75,8 +75,9 @@ class HomotopyGame:
         T = self.horizon = scenario.control.horizon
         self.K = K = scenario.prefilter.top_k
         h = scenario.homotopy
+        self.separation = h.beta_o * h.r_o  # the margin beta_o r_o of g_h
         ocp_args = (N, scenario.control, scenario.limits, scenario.weights, scenario.game,
-                    {"coupling": "homotopy", "beta_r": h.beta_o * h.r_o, "epsilon": h.epsilon})
+                    {"coupling": "homotopy", "beta_r": self.separation, "epsilon": h.epsilon})
         self.ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
         self.solver = CandidateSolver(self.ocp, ocp_args, scenario.game.parallel_candidates)
         C = N - 1  # codes per agent (scenarios have at least 2 agents)
@@ -190,9 +191,8 @@ class HomotopyGame:
                 **{f"status_{k}": float(statuses[k]) for k in range(K)}}
 
         if feasible == 0:
-            tick = fallback_tick(previous, s.limits, None, x, s.control.dt,
-                                 s.homotopy.beta_o * s.homotopy.r_o, s.game.replay_tolerance,
-                                 s.game_driven())
+            tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
+                                 s.game.replay_tolerance, s.game_driven())
             m_new = dict(m, **tick.memory.as_arrays())
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's
