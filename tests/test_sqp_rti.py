@@ -18,6 +18,19 @@ def _iterate(rti, x0, refs, guess, n):
     return sol
 
 
+def _part_way(scenario, fraction):
+    """The joint state ``fraction`` of the way along the straight lines, and its homotopy plan."""
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import along_straight_lines
+
+    x = np.array([a.start for a in scenario.agents], float)
+    x[:, :2] = along_straight_lines(scenario.agents, fraction)
+    c = scenario.control
+    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
+                         scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    return x, plan
+
+
 @pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
 def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
     crossing.game.rti_qp_solver = qp_solver
@@ -70,20 +83,15 @@ def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
 
 def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(crossing):
     from drake_homogame.game.homotopy_game import HomotopyGame
-    from drake_homogame.homotopy import homotopy_plan
     from drake_homogame.homotopy.planner import plan_all
-    from drake_homogame.scenarios import along_straight_lines
 
     crossing.game.solver = "sqp-rti"
     crossing.game.parallel_candidates = 1
     game = HomotopyGame(crossing)
     try:
         assert game.solver.live_workers == 1
-        x = np.array([a.start for a in crossing.agents])
-        x[:, :2] = along_straight_lines(crossing.agents, 0.3)
+        x, plan = _part_way(crossing, 0.3)
         c = crossing.control
-        plan = homotopy_plan(x[:, :2], np.array([a.goal for a in crossing.agents]),
-                             crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
         refs = [game.references(x, cand) for cand in plan.top]
         tasks = [(x, r, *game.ocp.guess_from_references(x, r)) for r in refs]
         assert len(tasks) >= 2
@@ -115,18 +123,13 @@ def test_screened_rows_leave_the_step_unchanged():
     """Coupling rows satisfied by more than rti_screen_distance stay out of the QP; the step
     is the one with every row (the rows left out stay inactive), and the QP is smaller (N = 6)."""
     from drake_homogame.game.homotopy_game import HomotopyGame
-    from drake_homogame.homotopy import homotopy_plan
-    from drake_homogame.scenarios import along_straight_lines, random_scenario
+    from drake_homogame.scenarios import random_scenario
 
     scenario = random_scenario(6, 0)
     scenario.game.solver = "sqp-rti"
     scenario.game.rti_qp_tolerance = 1e-7   # compare the QPs' solutions, not their accuracy
     game = HomotopyGame(scenario)
-    x = np.array([a.start for a in scenario.agents], float)
-    x[:, :2] = along_straight_lines(scenario.agents, 0.25)   # some pairs about to meet
-    c = scenario.control
-    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
-                         scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    x, plan = _part_way(scenario, 0.25)   # some pairs about to meet
     refs = game.references(x, plan.top[0])
     guess = game.ocp.guess_from_references(x, refs)
     screened = game.ocp.solve(x, refs, *guess, max_steps=1)
@@ -167,19 +170,14 @@ def test_a_candidate_left_far_from_feasible_is_given_up_for_the_tick():
     """rti_give_up_violation: a step that leaves the nonlinear violation above it ends the
     candidate's tick (its iterate is returned for the next tick); below it, the steps go on."""
     from drake_homogame.game.homotopy_game import HomotopyGame
-    from drake_homogame.homotopy import homotopy_plan
-    from drake_homogame.scenarios import along_straight_lines, random_scenario
+    from drake_homogame.scenarios import random_scenario
 
     scenario = random_scenario(6, 0)
     scenario.game.solver = "sqp-rti"
     scenario.game.rti_give_up_violation = 1e9   # off
     game = HomotopyGame(scenario)
     ocp = game.ocp
-    x = np.array([a.start for a in scenario.agents], float)
-    x[:, :2] = along_straight_lines(scenario.agents, 0.25)
-    c = scenario.control
-    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in scenario.agents]),
-                         scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    x, plan = _part_way(scenario, 0.25)
     tol = scenario.game.rti_violation_tolerance
     for candidate in plan.top:   # one whose first step does not pass the check, the next does
         refs = game.references(x, candidate)
@@ -222,17 +220,11 @@ def test_after_a_tick_where_every_candidate_fails_the_next_continues_from_its_it
     candidate failed, the memory holds that tick's iterates (not an older tick's plans), so
     each class's retry starts where it stopped instead of repeating the same step."""
     from drake_homogame.game.homotopy_game import HomotopyGame
-    from drake_homogame.homotopy import homotopy_plan
-    from drake_homogame.scenarios import along_straight_lines
 
     crossing.game.solver = "sqp-rti"
     crossing.game.rti_violation_tolerance = 1e-12   # no step passes the check
     game = HomotopyGame(crossing)
-    x = np.array([a.start for a in crossing.agents])
-    x[:, :2] = along_straight_lines(crossing.agents, 0.3)
-    c = crossing.control
-    plan = homotopy_plan(x[:, :2], np.array([a.goal for a in crossing.agents]),
-                         crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    x, plan = _part_way(crossing, 0.3)
     solved = len(plan.top[:game.K])
     memory = game.initial_memory()
     iterates = []
