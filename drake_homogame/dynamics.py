@@ -93,8 +93,14 @@ def rollout(state0: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
     T = commands.shape[-2]
     states = np.empty(commands.shape[:-2] + (T + 1, STATE_SIZE))
     states[..., 0, :] = state0
-    for k in range(T):
-        states[..., k + 1, :] = unicycle_step(states[..., k, :], commands[..., k, :], dt)
+    # theta does not depend on x, y: the headings first, then every step's displacement at
+    # once, summed left to right (the same additions as stepping one step at a time).
+    states[..., 1:, 2] = commands[..., 1] * dt
+    states[..., 2] = np.cumsum(states[..., 2], axis=-1)
+    at_origin = np.zeros_like(states[..., :-1, :])  # x_k, y_k = 0: the step's displacement
+    at_origin[..., 2] = states[..., :-1, 2]
+    states[..., 1:, :2] = unicycle_step(at_origin, commands, dt)[..., :2]
+    states[..., :2] = np.cumsum(states[..., :2], axis=-2)
     return states
 
 

@@ -1,7 +1,7 @@
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from drake_homogame.dynamics import unicycle_derivatives, unicycle_step, unicycle_step_with_jacobians
+from drake_homogame.dynamics import rollout, unicycle_derivatives, unicycle_step, unicycle_step_with_jacobians
 
 
 def test_step_is_the_exact_flow_of_the_ode():
@@ -33,3 +33,18 @@ def test_jacobians_match_finite_differences():
             d = np.zeros(2); d[c] = h
             fd = (unicycle_step(X[n], U[n] + d, 0.1) - unicycle_step(X[n], U[n] - d, 0.1)) / (2 * h)
             np.testing.assert_allclose(ju[n][:, c], fd, atol=1e-7)
+
+
+def test_rollout_lands_where_stepping_one_step_at_a_time_does():
+    """``rollout`` computes all steps at once; the states are those of T single steps
+    (several agents at once, and straight stretches with omega = 0)."""
+    rng = np.random.default_rng(3)
+    x0 = rng.uniform(-3, 3, (4, 3))
+    U = np.stack([rng.uniform(0, 0.55, (4, 25)), rng.uniform(-2, 2, (4, 25))], axis=-1)
+    U[:, 5:9, 1] = 0.0
+    X = rollout(x0, U, 0.1)
+    stepped = [x0]
+    for k in range(25):
+        stepped.append(unicycle_step(stepped[-1], U[:, k], 0.1))
+    np.testing.assert_allclose(X, np.stack(stepped, axis=1), rtol=0, atol=1e-12)
+    assert X.shape == (4, 26, 3)

@@ -83,6 +83,7 @@ def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
 
 def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(crossing):
     from drake_homogame.game.homotopy_game import HomotopyGame
+    from drake_homogame.game.parallel import CandidateSolver
     from drake_homogame.homotopy.planner import plan_all
 
     crossing.game.solver = "sqp-rti"
@@ -95,12 +96,20 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
         refs = [game.references(x, cand) for cand in plan.top]
         tasks = [(x, r, *game.ocp.guess_from_references(x, r)) for r in refs]
         assert len(tasks) >= 2
-        parallel = game.solver.solve_batch(tasks)
+        parallel = game.solver.solve_in_order(tasks)
         assert game.solver.live_workers == 1   # the worker did its share
         for task, p in zip(tasks, parallel):
             s = game.ocp.solve(*task)
             assert p.success == s.success and p.cost == pytest.approx(s.cost, rel=1e-9)
             np.testing.assert_allclose(p.states, s.states, atol=1e-9)
+        # A skip rule is applied in index order, as one after the other, with a worker or not:
+        # here "skip a task when the one before it was solved".
+        four = [tasks[0], tasks[1], tasks[0], tasks[1]]
+        after_solved = lambda k, earlier: k > 0 and earlier[k - 1] is not None  # noqa: E731
+        for solver in (game.solver, CandidateSolver(game.ocp, game.solver.ocp_args, 0)):
+            kept = solver.solve_in_order(four, skip=after_solved)
+            assert [r is None for r in kept] == [False, True, False, True]
+            assert kept[2].cost == pytest.approx(parallel[0].cost, rel=1e-9)
         # The planner's agents spread over the same workers: the same paths.
         goals = np.array([a.goal for a in crossing.agents])
         seq = plan_all(x[:, :2], goals, crossing.planner, c.v_ref * c.dt)
@@ -112,7 +121,7 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
         game.solver._procs[0].kill()
         game.solver._procs[0].join()
         with pytest.warns(RuntimeWarning, match="worker process died"):
-            again = game.solver.solve_batch(tasks)
+            again = game.solver.solve_in_order(tasks)
         assert game.solver.live_workers == 0
         assert [a.cost for a in again] == pytest.approx([p.cost for p in parallel], rel=1e-9)
     finally:

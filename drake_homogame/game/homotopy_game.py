@@ -9,8 +9,10 @@ For every candidate of Pi_top (this tick's plan):
    the joint class selected at the previous tick.
 
 The cheapest feasible candidate is applied (its u_0). A candidate whose penalty alone is at
-least the best cost found so far is not solved (Phi_h >= 0: it cannot win). Each candidate is
-warm-started from last tick's solution of the same joint class when there is one, else from
+least the best cost of the candidates before it is not solved (Phi_h >= 0: it cannot win);
+with worker processes it may be solved before that is known, and is then dropped, so which
+candidates count does not depend on ``game.parallel_candidates`` (``parallel.CandidateSolver``).
+Each candidate is warm-started from last tick's solution of the same joint class when there is one, else from
 its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
 continues from it at the next tick with ``game.rti_retry_steps`` QP steps (iterating across
 ticks, instead of restarting every tick; after a tick where every candidate failed too). Infeasible candidates are skipped; if all fail, the
@@ -147,28 +149,9 @@ class HomotopyGame:
         statuses = np.zeros(K)
         solutions = [None] * K
         iterates = [None] * K  # last iterates of failed candidates (SQP-RTI retry)
-        game_time = 0.0
-        batch = []  # candidates solved together: 1 + game.parallel_candidates at a time
-
-        def solve_batch():
-            nonlocal game_time
-            start = time.perf_counter()
-            tasks = [(s.control, *t) for _, t in batch]
-            for (k, _), sol in zip(batch, self.solver.solve_batch(tasks, solve_candidate)):
-                statuses[k] = sol.status
-                if sol.success:
-                    solutions[k] = sol
-                    costs[k] = sol.cost + penalties[k]
-                elif self.retry_steps and np.all(np.isfinite(sol.states)):
-                    iterates[k] = sol
-            game_time += time.perf_counter() - start
-            batch.clear()
-
+        tasks = []
         for k, (cand, cls) in enumerate(zip(candidates, classes)):
             penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
-            if penalties[k] >= np.min(costs):
-                statuses[k] = SKIPPED  # Phi_h >= 0, so this candidate cannot beat the best
-                continue
             cached, retry = None, ()
             for slot in np.flatnonzero(m["cache_valid"] > 0.5):
                 if np.array_equal(m["cache_class"][slot], cls):
@@ -176,11 +159,27 @@ class HomotopyGame:
                     if m["cache_failed"][slot] > 0.5:
                         retry = (self.retry_steps,)  # continue the failed iterate
                     break
-            batch.append((k, (x, tuple(p.points for p in cand.paths), cached, retry)))
-            if len(batch) > self.solver.live_workers:
-                solve_batch()
-        if batch:
-            solve_batch()
+            tasks.append((s.control, x, tuple(p.points for p in cand.paths), cached, retry))
+
+        def cannot_win(k, earlier):
+            """Phi_h >= 0: a candidate whose penalty alone is at least the best cost so far."""
+            best = min((sol.cost + penalties[j] for j, sol in enumerate(earlier)
+                        if sol is not None and sol.success), default=np.inf)
+            return penalties[k] >= best
+
+        start = time.perf_counter()
+        results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
+        game_time = time.perf_counter() - start
+        for k, sol in enumerate(results):
+            if sol is None:
+                statuses[k] = SKIPPED
+                continue
+            statuses[k] = sol.status
+            if sol.success:
+                solutions[k] = sol
+                costs[k] = sol.cost + penalties[k]
+            elif self.retry_steps and np.all(np.isfinite(sol.states)):
+                iterates[k] = sol
         feasible = int(np.isfinite(costs).sum())
         diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
                 "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,

@@ -4,8 +4,13 @@ Pi_top are independent problems).
 Threads don't help here: neither SNOPT nor PIQP releases the GIL (two solves in two threads
 took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` processes
 (spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once, and
-hands a batch of candidates out: the calling process solves one itself while the workers
-solve the others. The workers start with the solver, which waits until they are ready
+deals the candidates out in lanes: candidate k to lane k mod (1 + workers), lane 0 the
+calling process; each worker gets its lane in one message and solves it through, so no lane
+waits for another between candidates (batches of 1 + workers, each waiting for its slowest
+solve, were slower). A ``skip(k, earlier)`` rule is applied in index order over the
+results, as if solved one after the other: a candidate is not solved when its rule is known
+to hold before it starts (every earlier result in), else solved and then dropped, so the
+outcome is the same whatever the number of workers. The workers start with the solver, which waits until they are ready
 (spawning and building the OCP takes a few seconds: before the first tick, not in it). A
 worker that dies — or never starts: a script that spawns processes needs
 ``if __name__ == "__main__":`` — is dropped with one warning, and its candidates are solved
@@ -39,8 +44,8 @@ def _serve(conn, ocp_args: tuple) -> None:
             return
         if task[0] == "map":
             conn.send([task[1](*args) for args in task[2]])
-        else:
-            conn.send(_solve(ocp, task[1], task[2]))
+        else:  # ("solve", fn, tasks): a lane
+            conn.send([_solve(ocp, task[1], t) for t in task[2]])
 
 
 def _solve(ocp, fn, task: tuple):
@@ -51,7 +56,7 @@ READY_TIMEOUT = 120.0  # s for a worker to start (import Drake, build the OCP)
 
 
 class CandidateSolver:
-    """``solve_batch(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes;
+    """``solve_in_order(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes;
     ``map`` for other per-item work (the planner's agents)."""
 
     def __init__(self, ocp, ocp_args: tuple, workers: int):
@@ -82,27 +87,46 @@ class CandidateSolver:
     def live_workers(self) -> int:
         return len(self._conns)
 
-    def solve_batch(self, tasks: list, fn=None) -> list:
-        """Solve every task, ``ocp.solve(*task)`` or ``fn(ocp, *task)`` (``fn`` a module-level
-        function); at most ``len(workers) + 1`` at a time, in order."""
+    def solve_in_order(self, tasks: list, fn=None, skip=None) -> list:
+        """``[ocp.solve(*t) for t in tasks]`` (or ``fn(ocp, *t)``, ``fn`` a module-level
+        function), over the lanes; None for a task k with ``skip(k, results[:k])`` true,
+        decided in index order as if the tasks were solved one after the other."""
+        lanes = len(self._conns) + 1
+        sent = []
+        for w, conn in enumerate(list(self._conns), start=1):
+            if w < len(tasks):
+                try:
+                    conn.send(("solve", fn, tasks[w::lanes]))
+                    sent.append((w, conn))
+                except (OSError, EOFError):
+                    self._drop(conn)
         results: list = [None] * len(tasks)
-        n = 0
-        while n < len(tasks):
-            sent = []
-            for conn in list(self._conns[:len(tasks) - n - 1]):
-                try:
-                    conn.send(("solve", fn, tasks[n + 1 + len(sent)]))
-                    sent.append(conn)
-                except (OSError, EOFError):
-                    self._drop(conn)
-            results[n] = _solve(self.ocp, fn, tasks[n])
-            for m, conn in enumerate(sent, start=n + 1):
-                try:
-                    results[m] = conn.recv()
-                except (OSError, EOFError):
-                    self._drop(conn)
-                    results[m] = _solve(self.ocp, fn, tasks[m])
-            n += 1 + len(sent)
+        pending = {k for w, _ in sent for k in range(w, len(tasks), lanes)}
+        decided = 0  # results[:decided] are in and the skip rule applied to them
+
+        def decide():
+            nonlocal decided
+            while decided < len(tasks) and decided not in pending and results[decided] is not None:
+                if skip is not None and skip(decided, results[:decided]):
+                    results[decided] = None
+                decided += 1
+
+        for k in range(len(tasks)):
+            if k in pending:
+                continue  # a worker's (or, if the worker dies, solved below)
+            decide()
+            if decided == k and skip is not None and skip(k, results[:k]):
+                decided += 1  # known before it starts: not solved
+                continue
+            results[k] = _solve(self.ocp, fn, tasks[k])
+        for w, conn in sent:
+            try:
+                results[w::lanes] = conn.recv()
+            except (OSError, EOFError):
+                self._drop(conn)
+                results[w::lanes] = [_solve(self.ocp, fn, t) for t in tasks[w::lanes]]
+        pending.clear()
+        decide()
         return results
 
     def map(self, fn, arg_tuples: list) -> list:

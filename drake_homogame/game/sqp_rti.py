@@ -23,8 +23,10 @@ Constraint screening: a coupling row already satisfied by more than
 ``game.rti_screen_distance`` metres at the linearization point is left out of the QP (at
 N = 6 half the hyperplane rows are inactive by more than 1 m); the nonlinear check after the
 step still covers every row, so a row left out that the step violates fails the check and is
-in the next step's QP. PIQP is set up again whenever the row set changes (~2 ms at N = 6,
-against ~14 ms for its solve); OSQP keeps every row (its setup is fixed).
+in the next step's QP. PIQP's problem holds only the kept rows and their slacks (a slack of
+a row left out would sit at 0 as one more bounded variable: dropping them cut PIQP's solve
+by ~15 % at N = 6, same solution), and it is set up again whenever the row set changes
+(~1 ms at N = 6, against ~8 ms for its solve); OSQP keeps every row (its setup is fixed).
 
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
@@ -196,6 +198,7 @@ class SqpRtiOcp:
                 self._u[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)]
         x_l[self.nx:] = 0.0
         self._x_bounds = (x_l, x_u)
+        self._P_diag = self._P.diagonal()
         self._piqp = piqp
         self._piqp_solved = piqp.PIQP_SOLVED
         self._piqp_rows = None  # the row set the current PIQP solver was set up for
@@ -203,16 +206,29 @@ class SqpRtiOcp:
 
     def _piqp_for(self, keep: np.ndarray, q: np.ndarray):
         """A PIQP solver for the kept coupling rows: the last one when the rows are the same
-        (values updated), else a new setup (the KKT pattern changes with the rows)."""
+        (values updated), else a new setup (the KKT pattern changes with the rows). Its
+        variables are z's states and controls, then the slacks of the kept rows only."""
         ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
-        l, u = self._l, self._u
+        l, u, nx = self._l, self._u, self.nx
+        kept = np.flatnonzero(keep)
+        nv = nx + kept.size
         self._eq.data[:] = self._vals[self._eq_entries]
+        eq = self._eq  # no slack columns: the same CSC data, nv columns
+        eq = sparse.csc_matrix((eq.data, eq.indices, np.concatenate(
+            [eq.indptr[:nx + 1], np.full(kept.size, eq.indptr[nx])])), shape=(ru, nv))
         self._G.data[:] = self._vals[self._G_entries]
-        G = self._G[keep].tocsc() if not keep.all() else self._G.tocsc()
+        G = self._G[kept]  # the slack of row r is column nx + r: renumber to nx + its rank
+        slack_cols = G.indices >= nx
+        G.indices[slack_cols] = nx + np.searchsorted(kept, G.indices[slack_cols] - nx)
+        G = sparse.csr_matrix((G.data, G.indices, G.indptr), shape=(kept.size, nv)).tocsc()
         h_l, h_u = l[rp:rs][keep], u[rp:rs][keep]
+        c = np.concatenate([q[:nx], q[nx + kept]])
+        self._piqp_vars = np.concatenate([np.arange(nx), nx + kept])  # z index of each variable
         if self._solver is not None and np.array_equal(keep, self._piqp_rows):
-            self._solver.update(c=q, A=self._eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u)
+            self._solver.update(c=c, A=eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u)
             return self._solver
+        x_l, x_u = self._x_bounds
+        v = self._piqp_vars
         solver = self._piqp.SparseSolver()
         st = solver.settings
         st.verbose = False
@@ -221,7 +237,7 @@ class SqpRtiOcp:
         st.max_iter = self.game.rti_qp_max_iter
         st.kkt_solver = self._piqp.KKTSolver.sparse_ldlt_eq_cond
         st.preconditioner_iter = 0  # see the module docstring
-        solver.setup(self._P, q, self._eq, l[:ru], G, h_l, h_u, *self._x_bounds)
+        solver.setup(sparse.diags(self._P_diag[v]).tocsc(), c, eq, l[:ru], G, h_l, h_u, x_l[v], x_u[v])
         self._solver, self._piqp_rows = solver, keep.copy()
         return solver
 
@@ -244,7 +260,9 @@ class SqpRtiOcp:
         status = solver.solve()
         if status != self._piqp_solved:
             return str(status), None
-        return "solved", solver.result.x
+        z = np.zeros(self.nz)  # the slacks of rows left out: 0
+        z[self._piqp_vars] = solver.result.x
+        return "solved", z
 
     # --- layout helpers ---------------------------------------------------------------
     def _pack(self, X: np.ndarray, U: np.ndarray, slack=None) -> np.ndarray:
