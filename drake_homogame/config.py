@@ -105,9 +105,9 @@ class GameConfig:
     completion +1.3 %. ``parallel_candidates`` worker processes solve the homotopy game's candidates
     beside the calling process (``game/parallel.py``; 0: one after the other), and plan the
     agents (Algorithm 1) for the planner. Real-time settings (issue 8): ``rti_screen_distance``
-    leaves coupling rows inactive by more than that [m] out of the QP (1.0 against 1.5: ~20 %
-    less time a tick at N = 6, Table I and the stress runs unchanged; 0.5 tripled the fallback
-    ticks); ``rti_min_contraction``
+    leaves coupling rows inactive by more than that [m] out of the QP (1.0 instead of 1.5:
+    ~20 % less time a tick at N = 6 and the same Table I, but in the stress runs 3 timeouts
+    in 300 instead of 0 and 1.6x the fallback ticks; 0.5 tripled them); ``rti_min_contraction``
     gives a candidate up for this tick once a step shrinks its violation by less than that
     factor, and ``rti_give_up_violation`` once a step leaves it above that [m] (at N = 6,
     15 % fewer QPs a tick; few candidates that far off pass within the tick's three steps);
@@ -131,7 +131,7 @@ class GameConfig:
     rti_qp_solver: str = "piqp"
     parallel_candidates: int = 0
     rti_early_exit: bool = True
-    rti_screen_distance: float = 1.0
+    rti_screen_distance: float = 1.5
     rti_min_contraction: float = 0.5
     rti_give_up_violation: float = 1.0
     replay_tolerance: float = 0.1
