@@ -11,9 +11,9 @@ For every candidate of Pi_top (this tick's plan):
 The cheapest feasible candidate is applied (its u_0). A candidate whose penalty alone is at
 least the best cost of the candidates before it is not solved (Phi_h >= 0: it cannot win);
 with worker processes it may be solved before that is known, and is then dropped, so which
-candidates count does not depend on ``game.parallel_candidates`` (``parallel.CandidateSolver``).
-Each candidate is warm-started from last tick's solution of the same joint class when there is one, else from
-its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
+candidates count does not depend on ``game.parallel_candidates``
+(``parallel.CandidateSolver``). Each candidate is warm-started from last tick's solution of
+the same joint class when there is one, else from its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
 continues from it at the next tick with ``game.rti_retry_steps`` QP steps (iterating across
 ticks, instead of restarting every tick; after a tick where every candidate failed too). Infeasible candidates are skipped; if all fail, the
 MPC falls back (``mpc.fallback_tick``).
@@ -162,7 +162,7 @@ class HomotopyGame:
             tasks.append((s.control, x, tuple(p.points for p in cand.paths), cached, retry))
 
         def cannot_win(k, earlier):
-            """Phi_h >= 0: a candidate whose penalty alone is at least the best cost so far."""
+            """Phi_h >= 0: its penalty alone is at least the best cost of the candidates before it."""
             best = min((sol.cost + penalties[j] for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
             return penalties[k] >= best

@@ -6,15 +6,15 @@ took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` p
 (spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once, and
 deals the candidates out in lanes: candidate k to lane k mod (1 + workers), lane 0 the
 calling process; each worker gets its lane in one message and solves it through, so no lane
-waits for another between candidates (batches of 1 + workers, each waiting for its slowest
-solve, were slower). A ``skip(k, earlier)`` rule is applied in index order over the
+waits for another between candidates (the batches of 1 + workers used before waited for the
+slowest solve of each). A ``skip(k, earlier)`` rule is applied in index order over the
 results, as if solved one after the other: a candidate is not solved when its rule is known
-to hold before it starts (every earlier result in), else solved and then dropped, so the
-outcome is the same whatever the number of workers. The workers start with the solver, which waits until they are ready
-(spawning and building the OCP takes a few seconds: before the first tick, not in it). A
-worker that dies — or never starts: a script that spawns processes needs
-``if __name__ == "__main__":`` — is dropped with one warning, and its candidates are solved
-in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
+to hold before it starts (every earlier result in), else solved and then dropped, so which
+results are kept does not depend on the number of workers. The workers start with the
+solver, which waits until they are ready (spawning and building the OCP takes a few
+seconds: before the first tick, not in it). A worker that dies — or never starts: a script
+that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
+and its candidates are solved in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
 for a diagram it built); there is no ``__del__``: run by the garbage collector in the middle
 of a real-time run, its joins could stall a tick. Workers are daemons: they end with the
 program.
