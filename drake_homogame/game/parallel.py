@@ -87,19 +87,36 @@ class CandidateSolver:
     def live_workers(self) -> int:
         return len(self._conns)
 
+    def _deal(self, kind: str, fn, items: list):
+        """Send worker w (1, 2, ...) its lane ``items[w::lanes]``; returns ``lanes`` and the
+        (w, connection) pairs sent. A lane not sent (no such worker, or it died) is this
+        process's to do."""
+        lanes = len(self._conns) + 1
+        sent = []
+        for w, conn in enumerate(list(self._conns), start=1):
+            if w < len(items):
+                try:
+                    conn.send((kind, fn, items[w::lanes]))
+                    sent.append((w, conn))
+                except (OSError, EOFError):
+                    self._drop(conn)
+        return lanes, sent
+
+    def _gather(self, results: list, lanes: int, sent: list, items: list, here) -> None:
+        """The sent lanes' answers into ``results[w::lanes]``; a lane whose worker died is
+        done here, ``here(item)`` for each of its items."""
+        for w, conn in sent:
+            try:
+                results[w::lanes] = conn.recv()
+            except (OSError, EOFError):
+                self._drop(conn)
+                results[w::lanes] = [here(item) for item in items[w::lanes]]
+
     def solve_in_order(self, tasks: list, fn=None, skip=None) -> list:
         """``[ocp.solve(*t) for t in tasks]`` (or ``fn(ocp, *t)``, ``fn`` a module-level
         function), over the lanes; None for a task k with ``skip(k, results[:k])`` true,
         decided in index order as if the tasks were solved one after the other."""
-        lanes = len(self._conns) + 1
-        sent = []
-        for w, conn in enumerate(list(self._conns), start=1):
-            if w < len(tasks):
-                try:
-                    conn.send(("solve", fn, tasks[w::lanes]))
-                    sent.append((w, conn))
-                except (OSError, EOFError):
-                    self._drop(conn)
+        lanes, sent = self._deal("solve", fn, tasks)
         results: list = [None] * len(tasks)
         pending = {k for w, _ in sent for k in range(w, len(tasks), lanes)}
         decided = 0  # results[:decided] are in and the skip rule applied to them
@@ -113,47 +130,28 @@ class CandidateSolver:
 
         for k in range(len(tasks)):
             if k in pending:
-                continue  # a worker's (or, if the worker dies, solved below)
+                continue  # a worker's (or, if the worker dies, solved in _gather)
             decide()
             if decided == k and skip is not None and skip(k, results[:k]):
                 decided += 1  # known before it starts: not solved
                 continue
             results[k] = _solve(self.ocp, fn, tasks[k])
-        for w, conn in sent:
-            try:
-                results[w::lanes] = conn.recv()
-            except (OSError, EOFError):
-                self._drop(conn)
-                results[w::lanes] = [_solve(self.ocp, fn, t) for t in tasks[w::lanes]]
+        self._gather(results, lanes, sent, tasks, lambda t: _solve(self.ocp, fn, t))
         pending.clear()
         decide()
         return results
 
     def map(self, fn, arg_tuples: list) -> list:
-        """``[fn(*a) for a in arg_tuples]``, interleaved over this process and the workers
-        (``fn`` a module-level function; the homotopy planner's per-agent Algorithm 1)."""
+        """``[fn(*a) for a in arg_tuples]``, over the same lanes (``fn`` a module-level
+        function; the homotopy planner's per-agent Algorithm 1)."""
         arg_tuples = list(arg_tuples)
-        lanes = len(self._conns) + 1
-        sent = []
-        for w, conn in enumerate(list(self._conns), start=1):
-            if w < len(arg_tuples):
-                try:
-                    conn.send(("map", fn, arg_tuples[w::lanes]))
-                    sent.append((w, conn))
-                except (OSError, EOFError):
-                    self._drop(conn)
+        lanes, sent = self._deal("map", fn, arg_tuples)
         results: list = [None] * len(arg_tuples)
-        done = {0} | {w for w, _ in sent}
-        results[0::lanes] = [fn(*a) for a in arg_tuples[0::lanes]]
-        for w, conn in sent:
-            try:
-                results[w::lanes] = conn.recv()
-            except (OSError, EOFError):
-                self._drop(conn)
-                done.discard(w)
-        for w in range(1, lanes):  # lanes no worker answered
-            if w not in done:
-                results[w::lanes] = [fn(*a) for a in arg_tuples[w::lanes]]
+        theirs = {k for w, _ in sent for k in range(w, len(arg_tuples), lanes)}
+        for k, a in enumerate(arg_tuples):
+            if k not in theirs:
+                results[k] = fn(*a)
+        self._gather(results, lanes, sent, arg_tuples, lambda a: fn(*a))
         return results
 
     def _drop(self, conn) -> None:
