@@ -18,6 +18,8 @@ from .config import CONTROLLERS, ScenarioError, load_scenario
 
 REPO_DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
 DEFAULT_SCENARIO = "three_robot_crossing"
+PRESET_HELP = ("apply a named configuration from diagrams/presets/ (or a file) before any --set, "
+               "e.g. paper: the method as published")
 
 
 def resolve_scenario(spec: str | None) -> Path:
@@ -60,10 +62,29 @@ def _load(args):
     return _overridden(scenario, args)
 
 
+def resolve_preset(spec: str) -> Path:
+    """A preset file, or the name of one in ``diagrams/presets/`` (with or without .yaml)."""
+    path = Path(spec)
+    if path.exists():
+        return path
+    for candidate in (REPO_DIAGRAMS / "presets" / spec, REPO_DIAGRAMS / "presets" / f"{spec}.yaml"):
+        if candidate.exists():
+            return candidate
+    known = ", ".join(sorted(p.stem for p in (REPO_DIAGRAMS / "presets").glob("*.yaml")))
+    raise ScenarioError(f"--preset: no preset {spec!r} (known: {known})")
+
+
+def overrides(args) -> list[str]:
+    """The command line's assignments: its ``--preset``'s, then each ``--set SECTION.FIELD=VALUE``."""
+    from .config import preset_assignments
+    preset = getattr(args, "preset", None)
+    return (preset_assignments(resolve_preset(preset)) if preset else []) + list(getattr(args, "set", None) or [])
+
+
 def _overridden(scenario, args):
-    """The scenario with the command line's ``--set SECTION.FIELD=VALUE`` applied."""
+    """The scenario with the command line's ``--preset`` and ``--set`` applied."""
     from .config import apply_overrides
-    return apply_overrides(scenario, getattr(args, "set", None) or [])
+    return apply_overrides(scenario, overrides(args))
 
 
 def _run_and_save(scenario, out: Path, mcap: Path | None = None):
@@ -196,7 +217,12 @@ def cmd_homotopy(args) -> int:
         raise ScenarioError(f"--progress: must be in [0, 1), got {args.progress}")
     positions = along_straight_lines(scenario.agents, args.progress)
     goals = np.array([a.goal for a in scenario.agents])
-    plan = homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    seen = None
+    if scenario.planner.others == "predicted":  # the others straight to their goals at v_ref
+        from .homotopy import predicted_encounters
+        seen = predicted_encounters(positions, goals, None, c)
+    plan = homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt,
+                         seen=seen)
     names = scenario.agent_names
     (out / "paths.json").write_text(json.dumps(plan_to_dict(plan, names), indent=1) + "\n")
     for i, paths in enumerate(plan.per_agent):
@@ -245,17 +271,18 @@ def cmd_benchmark(args) -> int:
     if any(n < 2 for n in args.agents):
         raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
     out = Path(args.out or f"out/benchmark_{args.which}")
+    assignments = overrides(args)
     common = dict(workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                  overrides=args.set or [])
-    if args.set:  # a bad assignment is reported once, here, not as a crash per run
+                  overrides=assignments)
+    if assignments:  # a bad assignment is reported once, here, not as a crash per run
         from .config import Scenario, apply_overrides
         from .scenarios import random_agents
-        apply_overrides(Scenario(agents=random_agents(3, 0)), args.set)
-    if args.which in ("table1", "stress", "irrational") and args.solver:
+        apply_overrides(Scenario(agents=random_agents(3, 0)), assignments)
+    if args.which in ("table1", "stress", "irrational", "walkers") and args.solver:
         common["solver"] = args.solver
     if args.which == "table1":
         r = evaluation.run_table1(args.trials, args.agents[0], out, controllers=args.controllers,
-                                  time_limit=args.time_limit, **common)
+                                  time_limit=args.time_limit, first_seed=args.first_seed, **common)
     elif args.which == "irrational":
         r = evaluation.run_irrational(resolve_scenario("irrational_crossing"), out,
                                       controllers=args.controllers, **common)
@@ -264,6 +291,9 @@ def cmd_benchmark(args) -> int:
     elif args.which == "timing":
         r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0,
                                   solvers=args.solvers, **common)
+    elif args.which == "walkers":
+        r = evaluation.run_walkers(args.trials, out, first_seed=args.first_seed,
+                                   time_limit=args.time_limit, **common)
     else:
         r = evaluation.run_prefilter_rank(args.trials, args.agents, out, **common)
     print(r["markdown"])
@@ -278,7 +308,7 @@ def cmd_paired(args) -> int:
         if not (Path(d) / "results.jsonl").exists():
             raise ScenarioError(f"paired: no results.jsonl in {d!r}")
     try:
-        print(paired_comparison(Path(args.a), Path(args.b), args.controller))
+        print(paired_comparison(Path(args.a), Path(args.b), args.controller, args.against))
     except ValueError as exc:
         raise ScenarioError(f"paired: {exc}") from None
     return 0
@@ -307,6 +337,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="the rosbridge server to drive (overrides plant.host and plant.port)")
     run.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
+    run.add_argument("--preset", help=PRESET_HELP)
     run.set_defaults(func=cmd_run)
 
     rig = sub.add_parser("rig", help="serve an offline rosbridge lab that simulates the scenario's Jackals and VICON")
@@ -321,6 +352,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--out", help="output folder (default: out/<scenario>_compare)")
     cmp_.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
+    cmp_.add_argument("--preset", help=PRESET_HELP)
     cmp_.set_defaults(func=cmd_compare)
 
     dia = sub.add_parser("diagram", help="write the Graphviz text of the scenario's Drake diagram")
@@ -335,10 +367,14 @@ def build_parser() -> argparse.ArgumentParser:
     hom.add_argument("--index", type=int, help="resample index s of the ranking figure (default P/2)")
     hom.add_argument("--progress", type=float, default=0.0,
                      help="plan with every agent this fraction along its straight line (default 0: at the starts)")
+    hom.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
+                     help="override a scenario field, e.g. planner.others=snapshot (repeatable)")
+    hom.add_argument("--preset", help=PRESET_HELP)
     hom.set_defaults(func=cmd_homotopy)
 
-    bm = sub.add_parser("benchmark", help="the paper's experiments: table1, irrational, prefilter-rank, timing, stress")
-    bm.add_argument("which", choices=["table1", "irrational", "prefilter-rank", "timing", "stress"])
+    bm = sub.add_parser("benchmark", help="the paper's experiments: table1, irrational, prefilter-rank, "
+                        "timing, stress; walkers (who never yield)")
+    bm.add_argument("which", choices=["table1", "irrational", "prefilter-rank", "timing", "stress", "walkers"])
     bm.add_argument("--trials", type=int, default=100)
     bm.add_argument("--agents", type=int, nargs="+", default=None,
                     help="agent counts (table1 uses the first; default 3, or 3 4 5 6 for timing)")
@@ -349,18 +385,25 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--scheduler", help="run on a Dask cluster instead, e.g. tcp://HOST:8786")
     bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
     bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
+    bm.add_argument("--first-seed", type=int, default=0,
+                    help="table1, walkers: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
     bm.add_argument("--solver", choices=["snopt", "ipopt", "sqp-rti"],
-                    help="table1, stress, irrational: the games' solver (default: the scenario's, SNOPT)")
+                    help="table1, stress, irrational, walkers: the games' solver (default: the scenario's, SNOPT)")
     bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
                     help="timing: the game solver modes to compare (default snopt sqp-rti)")
     bm.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
+    bm.add_argument("--preset", help=PRESET_HELP)
     bm.set_defaults(func=cmd_benchmark)
 
     pr = sub.add_parser("paired", help="compare two benchmark sweeps on the seeds both ran (e.g. SNOPT vs SQP-RTI)")
     pr.add_argument("a", help="folder of the reference sweep (its results.jsonl)")
     pr.add_argument("b", help="folder of the sweep compared against it")
-    pr.add_argument("--controller", choices=CONTROLLERS, default="homotopy")
+    pr.add_argument("--controller", choices=CONTROLLERS, default="homotopy",
+                    help="the controller compared (in A; default homotopy)")
+    pr.add_argument("--against", choices=CONTROLLERS, metavar="CONTROLLER_B",
+                    help="B's controller, if not the same: e.g. paired DIR DIR --controller "
+                         "baseline --against homotopy compares two controllers of one sweep")
     pr.set_defaults(func=cmd_paired)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")

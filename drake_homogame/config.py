@@ -18,9 +18,13 @@ from typing import List, Optional
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
+from .prediction import PREDICTION_MODES
+
 CONTROLLERS = ("homotopy", "baseline", "nh-orca")
 SOLVERS = ("snopt", "ipopt", "sqp-rti")
 RTI_QP_SOLVERS = ("piqp", "osqp")
+SELECTIONS = ("arrival", "potential")      # homotopy.selection: ours, the paper's
+PLANNER_OTHERS = ("predicted", "snapshot")  # planner.others: ours, the paper's
 
 
 class ScenarioError(ValueError):
@@ -29,20 +33,51 @@ class ScenarioError(ValueError):
 
 @dc.dataclass
 class ScriptedConfig:
-    """An "irrational" agent (DESIGN.md section 5): follows its waypoints, ignores everyone."""
+    """An "irrational" agent (DESIGN.md section 5): follows its waypoints, ignores everyone.
+
+    ``waits`` [s]: how long it stands at each waypoint (missing entries: 0); ``turn_rate``
+    [rad/s]: its largest turn rate (None: the scenario's omega limits; a person turns faster
+    than a robot)."""
 
     waypoints: list[list[float]] = dc.field(default_factory=list)
     speed: float = 0.4
+    waits: List[float] = dc.field(default_factory=list)
+    turn_rate: Optional[float] = None
 
 
 @dc.dataclass
 class AgentConfig:
-    """One agent: start pose [x, y, theta] and goal position [x, y]."""
+    """One agent: start pose [x, y, theta] and goal position [x, y]. ``prediction``: how the
+    controllers predict it when we don't command it (scripted, or observed only on hardware);
+    None: the scenario's ``prediction.mode``."""
 
     name: str = ""
     start: List[float] = dc.field(default_factory=list)
     goal: List[float] = dc.field(default_factory=list)
     scripted: Optional[ScriptedConfig] = None
+    prediction: Optional[str] = None
+
+
+@dc.dataclass
+class PredictionConfig:
+    """How the agents we don't command (scripted in simulation, observed only on hardware)
+    are predicted (``prediction.py``, DESIGN.md section 9).
+
+    ``mode``: ``constant-velocity`` (their velocity estimated from the last observed poses:
+    finite differences low-pass filtered with weight ``velocity_filter`` on the newest, capped
+    at ``max_speed``), ``stationary``, or ``player`` (the paper: a player of the game, with a
+    reference to its YAML goal, so the equilibrium has it yield). A predicted agent is data of
+    the games' OCPs: every robot keeps ``game.min_distance`` plus ``margin_growth`` per second
+    ahead from its predicted positions (and with g_h the homotopy constraint too), and the
+    planner and prefilter see it where it will be. The planner's predictions stand still after
+    ``hold_after`` seconds.
+    """
+
+    mode: str = "constant-velocity"
+    velocity_filter: float = 0.5
+    max_speed: float = 1.5
+    margin_growth: float = 0.1
+    hold_after: float = 4.0
 
 
 @dc.dataclass
@@ -86,6 +121,9 @@ class WeightsConfig:
 class GameConfig:
     """Solver settings of the potential-game OCP.
 
+    ``solver``: ``sqp-rti`` (the default since issue 15: the real-time mode, within ~2 % of
+    SNOPT's Table I and 10-50x faster a tick), ``snopt`` or ``ipopt`` (the converged NLP).
+
     ``min_distance`` is the baseline game's pairwise separation (eq. potential_BASE).
     SNOPT's tolerances are loosened from its defaults (DESIGN.md section 7: 5x faster).
     Optimality 1e-2 would halve the homotopy game's time again, but makes the baseline game
@@ -115,7 +153,7 @@ class GameConfig:
     next tick (0: restart it from its references).
     """
 
-    solver: str = "snopt"
+    solver: str = "sqp-rti"
     min_distance: float = 1.0
     major_iterations_limit: int = 200
     iterations_limit: int = 10000
@@ -141,12 +179,33 @@ class GameConfig:
 @dc.dataclass
 class HomotopyConfig:
     """Homotopy-enforcing constraints g_h (beta_o, r_o, epsilon) and the switching penalty
-    lambda_pen of eq. (lambda_penalty)."""
+    lambda_pen of eq. (lambda_penalty).
+
+    ``selection``: how the game picks among the solved candidates. ``potential`` (the paper):
+    the lowest Phi_h + lambda, each candidate's tracking cost against its own references, so
+    a long detour that is easy to track can beat a short path that needs a brief wait.
+    ``arrival`` (ours): the lowest estimated arrival time summed over the agents
+    (``homotopy_game.arrival_times``: the first step of the solved plan at the goal, else the
+    horizon plus the rest of the candidate path from the plan's end at v_ref), plus
+    ``lambda_time`` seconds per agent that leaves its still-available class (the switching
+    penalty of eq. lambda_penalty, in seconds).
+
+    ``free_candidate`` (ours; the paper has none): one more candidate beside Pi_top, the
+    baseline game's own tick (its straight references from the starts, the 1 m distance
+    constraints instead of g_h), its class the one its solution realizes. Selected when no
+    homotopy candidate does better, so choosing a class is never forced on the agents. Its
+    deadlocks (the baseline game's) are watched: once a player short of its goal has stood
+    still for ``stall_time`` seconds under it, it stays out for as long again.
+    """
 
     beta_o: float = 1.0
     r_o: float = 1.0
     epsilon: float = 1e-6
     lambda_pen: float = 100.0
+    selection: str = "arrival"
+    lambda_time: float = 0.5
+    free_candidate: bool = True
+    stall_time: float = 2.0
 
 
 @dc.dataclass
@@ -179,6 +238,12 @@ class PlannerConfig:
     shortest class (our addition: the game's cost measures tracking of a candidate's own
     reference, not its length, so without it a free 2x detour can win and is then kept by
     the switching penalty).
+
+    ``others``: where agent i's planner places every other agent j. ``snapshot`` (the paper):
+    a static disk where j is now. ``predicted`` (ours): where j will be when i, moving along
+    its straight line at v_ref, comes closest to it (``prediction.encounter_points``; j
+    predicted by its last selected plan, then straight to its goal), so an agent that will
+    have crossed i's line by then does not block i's straight class.
     """
 
     node_offset: float = 1.5
@@ -187,6 +252,7 @@ class PlannerConfig:
     spline_degree: int = 3
     max_path_edges: int = 6
     max_length_ratio: float = 1.5
+    others: str = "predicted"
 
 
 @dc.dataclass
@@ -233,7 +299,10 @@ class HardwareAgentConfig:
 
 @dc.dataclass
 class SafetyConfig:
-    """Hardware safety (issue 7): command filtering, pose checks and watchdogs.
+    """Safety (issue 7; in both plants since issue 16): command filtering, pose checks and
+    watchdogs. The command filter (``hardware.safety.RobotSafetyFilter``) runs in the diagram
+    between the controller and every plant, simulated or real (``enabled: false`` leaves it
+    out of a simulation); the pose checks and the watchdog are the hardware fleet's.
 
     A pose older than ``pose_timeout``, a pose that moved faster than ``max_pose_speed`` since
     the previous one (plus ``pose_jump_margin`` for VICON noise), a NaN pose or a lost link
@@ -242,6 +311,9 @@ class SafetyConfig:
     the ticks). Commands are clamped to the limits and rate-limited per tick. A robot with
     another agent ahead of it closer than ``stop_distance`` (centre to centre; a collision is
     2 x robot_radius = 0.7 m) gets v = 0 at once, whatever the controller asks (it may turn).
+    The same holds when the command, held for ``check_time`` seconds, would bring the robot
+    closer than 2 x robot_radius + ``check_margin`` to an agent we don't command, predicted
+    at its estimated velocity, while closing in on it.
     """
 
     pose_timeout: float = 0.2
@@ -253,6 +325,9 @@ class SafetyConfig:
     watchdog_periods: int = 3
     watchdog_rate: float = 50.0
     stop_distance: float = 0.9
+    check_time: float = 1.0
+    check_margin: float = 0.1
+    enabled: bool = True
 
 
 @dc.dataclass
@@ -266,7 +341,7 @@ class PlantConfig:
     port: int = 9090
     agents: List[HardwareAgentConfig] = dc.field(default_factory=list)
     limits: Optional[LimitsConfig] = None
-    safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
+    safety: Optional[SafetyConfig] = None    # None: the scenario's ``safety`` section
     connect_timeout: float = 10.0
     reconnect_delay: float = 0.5
     realtime_rate: float = 1.0
@@ -288,6 +363,8 @@ class Scenario:
     planner: PlannerConfig = dc.field(default_factory=PlannerConfig)
     prefilter: PrefilterConfig = dc.field(default_factory=PrefilterConfig)
     simulation: SimulationConfig = dc.field(default_factory=SimulationConfig)
+    prediction: PredictionConfig = dc.field(default_factory=PredictionConfig)
+    safety: SafetyConfig = dc.field(default_factory=SafetyConfig)
     plant: Optional[PlantConfig] = None
 
     @property
@@ -305,6 +382,21 @@ class Scenario:
         if self.plant is not None:
             observed = {a.name for a in self.plant.agents if not a.cmd_vel_topic}
         return [a.scripted is None and a.name not in observed for a in self.agents]
+
+    def safety_settings(self) -> SafetyConfig:
+        """The safety settings in force: ``plant.safety`` on hardware if given, else ``safety``."""
+        if self.plant is not None and self.plant.safety is not None:
+            return self.plant.safety
+        return self.safety
+
+    def prediction_modes(self) -> list[str]:
+        """Per agent: ``"commanded"`` for an agent the game drives, else its prediction mode."""
+        return ["commanded" if d else (a.prediction or self.prediction.mode)
+                for a, d in zip(self.agents, self.game_driven())]
+
+    def predicted(self) -> list[bool]:
+        """Per agent: True when it is predicted (data of the games), not a player."""
+        return [m not in ("commanded", "player") for m in self.prediction_modes()]
 
 
 # --------------------------------------------------------------------------------------
@@ -397,9 +489,20 @@ def validate_scenario(scenario: Scenario) -> Scenario:
             for m, v in enumerate(getattr(agent, field)):
                 if not math.isfinite(v):
                     raise ScenarioError(f"{where}.{field}[{m}]: must be finite, got {v}")
+        if agent.prediction is not None and agent.prediction not in PREDICTION_MODES:
+            raise ScenarioError(f"{where}.prediction: unknown {agent.prediction!r} "
+                                f"(choose from {', '.join(PREDICTION_MODES)})")
         if agent.scripted is not None:
             script = agent.scripted
             _require_positive(script.speed, f"{where}.scripted.speed")
+            if len(script.waits) > len(script.waypoints):
+                raise ScenarioError(f"{where}.scripted.waits: {len(script.waits)} entries for "
+                                    f"{len(script.waypoints)} waypoints")
+            for m, w in enumerate(script.waits):
+                if w < 0:
+                    raise ScenarioError(f"{where}.scripted.waits[{m}]: must be non-negative, got {w}")
+            if script.turn_rate is not None:
+                _require_positive(script.turn_rate, f"{where}.scripted.turn_rate")
             if not script.waypoints:
                 raise ScenarioError(f"{where}.scripted.waypoints: need at least one waypoint")
             for m, wp in enumerate(script.waypoints):
@@ -461,6 +564,14 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         _require_positive(getattr(hom, field), f"homotopy.{field}")
     if hom.lambda_pen < 0:
         raise ScenarioError(f"homotopy.lambda_pen: must be non-negative, got {hom.lambda_pen}")
+    _require_positive(hom.stall_time, "homotopy.stall_time")
+    if hom.lambda_time < 0:
+        raise ScenarioError(f"homotopy.lambda_time: must be non-negative, got {hom.lambda_time}")
+    if hom.selection not in SELECTIONS:
+        raise ScenarioError(f"homotopy.selection: unknown {hom.selection!r} (choose from {', '.join(SELECTIONS)})")
+    if scenario.planner.others not in PLANNER_OTHERS:
+        raise ScenarioError(f"planner.others: unknown {scenario.planner.others!r} "
+                            f"(choose from {', '.join(PLANNER_OTHERS)})")
     for field in ("node_offset", "clearance", "spline_degree", "max_path_edges"):
         _require_positive(getattr(scenario.planner, field), f"planner.{field}")
     if scenario.planner.spline_smoothing < 0:
@@ -488,6 +599,17 @@ def validate_scenario(scenario: Scenario) -> Scenario:
             f"controller: unknown controller {scenario.controller!r} (choose from {', '.join(CONTROLLERS)})"
         )
 
+    pred = scenario.prediction
+    if pred.mode not in PREDICTION_MODES:
+        raise ScenarioError(f"prediction.mode: unknown {pred.mode!r} (choose from {', '.join(PREDICTION_MODES)})")
+    if not 0.0 < pred.velocity_filter <= 1.0:
+        raise ScenarioError(f"prediction.velocity_filter: must be in (0, 1], got {pred.velocity_filter}")
+    _require_positive(pred.max_speed, "prediction.max_speed")
+    for field in ("margin_growth", "hold_after"):
+        if getattr(pred, field) < 0:
+            raise ScenarioError(f"prediction.{field}: must be non-negative, got {getattr(pred, field)}")
+
+    _validate_safety(scenario.safety, "safety")
     if scenario.plant is not None:
         _validate_plant(scenario)
 
@@ -511,6 +633,12 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     return scenario
 
 
+def _validate_safety(safety: SafetyConfig, where: str) -> None:
+    for field in dc.fields(SafetyConfig):
+        if field.name != "enabled":
+            _require_positive(getattr(safety, field.name), f"{where}.{field.name}")
+
+
 def _validate_plant(scenario: Scenario) -> None:
     plant = scenario.plant
     if not plant.host:
@@ -519,8 +647,8 @@ def _validate_plant(scenario: Scenario) -> None:
         raise ScenarioError(f"plant.port: must be 1..65535, got {plant.port}")
     for field in ("connect_timeout", "reconnect_delay", "realtime_rate"):
         _require_positive(getattr(plant, field), f"plant.{field}")
-    for field in dc.fields(SafetyConfig):
-        _require_positive(getattr(plant.safety, field.name), f"plant.safety.{field.name}")
+    if plant.safety is not None:
+        _validate_safety(plant.safety, "plant.safety")
     if plant.limits is not None:
         lim = plant.limits
         if lim.v_min > lim.v_max or lim.omega_min > lim.omega_max:
@@ -615,6 +743,23 @@ def apply_overrides(scenario: Scenario, assignments) -> Scenario:
             value = float(value)
         setattr(target, field, value)
     return validate_scenario(scenario)
+
+
+def preset_assignments(path: str | Path) -> list[str]:
+    """The ``SECTION.FIELD=VALUE`` assignments of a preset file: a mapping of sections to
+    fields (``diagrams/presets/paper.yaml``), applied like ``--set`` (``apply_overrides``).
+    Raises ScenarioError."""
+    path = Path(path)
+    try:
+        raw = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"--preset: no such file {str(path)!r}") from None
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise ScenarioError(f"--preset: cannot read {str(path)!r}: {_one_line(exc)}") from None
+    if not isinstance(raw, dict) or not all(isinstance(v, dict) for v in raw.values()):
+        raise ScenarioError(f"--preset {path}: expected a mapping of sections to fields, got {_fmt(raw)}")
+    return [f"{section}.{field}={yaml.safe_dump(value, default_flow_style=True).strip().removesuffix('...').strip()}"
+            for section, fields in raw.items() for field, value in fields.items()]
 
 
 def scenario_to_yaml(scenario: Scenario) -> str:

@@ -1,8 +1,10 @@
 """Scenario -> Drake Diagram, and simulation. The one place that wires ports.
 
     robots' ``state`` ──► joint_state_mux ──► controller ``joint_state``
+                                     ├──► predictor ``velocities`` ──► controller, planner
                                      └──► planner ──► controller ``plan`` (homotopy game)
-    controller ``command`` ──► command_demux ──► each robot's ``command``
+    controller ``plan_prediction`` ──► planner (the players' last plan)
+    controller ``command`` ──► safety_filter ──► command_demux ──► each robot's ``command``
                                  (a scripted agent's robot takes its ScriptedAgent's command)
     robots' ``status`` ──► plant_status_mux
     joint state, commands, controller diagnostics ──► VectorLogSinks at dt (and McapLogger)
@@ -32,6 +34,8 @@ from .game.homotopy_game import HomotopyGame
 from .systems import PotentialGameMpc, ScriptedAgent, UnicycleRobot
 from .systems.nh_orca import NhOrcaController
 from .systems.planner import HomotopyPlanner
+from .systems.predictor import AgentPredictor
+from .systems.safety_filter import SafetyFilter
 from .systems.robot import STATUS_SIZE
 
 CONTROLLER_NAME = "controller"
@@ -60,6 +64,7 @@ class DiagramHandles:
     state_logger: object
     command_logger: object
     diagnostics_logger: object
+    stops_logger: object = None   # the SafetyFilter's stops (None: no filter)
 
 
 EXPORTED_OUTPUTS = ("joint_state", "command", "diagnostics", "plant_status")
@@ -97,13 +102,29 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
         CONTROLLER_NAME, controller if controller is not None else make_controller_system(scenario))
     mux = builder.AddNamedSystem("joint_state_mux", Multiplexer([STATE_SIZE] * N))
     demux = builder.AddNamedSystem("command_demux", Demultiplexer([INPUT_SIZE] * N))
-    builder.Connect(controller.GetOutputPort("command"), demux.get_input_port(0))
     builder.Connect(mux.get_output_port(0), controller.GetInputPort("joint_state"))
+    predictor = builder.AddNamedSystem("predictor", AgentPredictor(scenario))
+    builder.Connect(mux.get_output_port(0), predictor.GetInputPort("joint_state"))
+    applied = controller.GetOutputPort("command")   # what the plants get
+    safety = None
+    if scenario.safety_settings().enabled:  # the same filter before simulated and real robots
+        safety = builder.AddNamedSystem("safety_filter", SafetyFilter(scenario))
+        builder.Connect(applied, safety.GetInputPort("command"))
+        builder.Connect(mux.get_output_port(0), safety.GetInputPort("joint_state"))
+        builder.Connect(predictor.GetOutputPort("velocities"), safety.GetInputPort("velocities"))
+        applied = safety.GetOutputPort("command")
+    builder.Connect(applied, demux.get_input_port(0))
+    if controller.HasInputPort("velocities"):
+        builder.Connect(predictor.GetOutputPort("velocities"), controller.GetInputPort("velocities"))
     if controller.HasInputPort("plan"):
         # the planner shares the game's worker processes (Algorithm 1 per agent on them)
         planner = builder.AddNamedSystem("planner", HomotopyPlanner(scenario, worker_pool(controller)))
         builder.Connect(mux.get_output_port(0), planner.GetInputPort("joint_state"))
         builder.Connect(planner.GetOutputPort("plan"), controller.GetInputPort("plan"))
+        builder.Connect(predictor.GetOutputPort("velocities"), planner.GetInputPort("velocities"))
+        if controller.HasOutputPort("plan_prediction"):
+            builder.Connect(controller.GetOutputPort("plan_prediction"),
+                            planner.GetInputPort("plan_prediction"))
     status_mux = builder.AddNamedSystem("plant_status_mux", Multiplexer([STATUS_SIZE] * N))
     robots = []
     for n, agent in enumerate(scenario.agents):
@@ -124,8 +145,12 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
     command_logger.set_name("command_logger")
     diagnostics_logger = LogVectorOutput(controller.GetOutputPort("diagnostics"), builder, dt)
     diagnostics_logger.set_name("diagnostics_logger")
+    stops_logger = None
+    if safety is not None:
+        stops_logger = LogVectorOutput(safety.GetOutputPort("stops"), builder, dt)
+        stops_logger.set_name("safety_stops_logger")
     outputs = dict(zip(EXPORTED_OUTPUTS, (
-        mux.get_output_port(0), controller.GetOutputPort("command"),
+        mux.get_output_port(0), applied,
         controller.GetOutputPort("diagnostics"), status_mux.get_output_port(0))))
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
@@ -138,7 +163,7 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
     diagram = builder.Build()
     diagram.set_name(f"homogame_{scenario.controller}")
     return DiagramHandles(diagram, controller, robots, state_logger, command_logger,
-                          diagnostics_logger)
+                          diagnostics_logger, stops_logger)
 
 
 @dc.dataclass
@@ -155,6 +180,7 @@ class SimulationResult:
     wall_time: float
     sim_time: float
     termination: str = "time limit"  # or "goals reached", "interrupted" (Ctrl-C)
+    safety_stops: tuple = (0, 0)     # the SafetyFilter's proximity and predicted stops
 
 
 def goals_reached(scenario: Scenario, joint_state: np.ndarray) -> bool:
@@ -222,12 +248,19 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
     # command and diagnostics with the tick's own time.
     ctimes, commands, diag = ctimes[1:] - scenario.control.dt, commands[1:], diag[1:]
     fields = handles.controller.diagnostic_fields
+    stops = (0, 0)
+    if handles.stops_logger is not None:
+        _, logged = log(handles.stops_logger)
+        final_stops = diagram.GetSubsystemByName("safety_filter").GetOutputPort("stops").Eval(
+            diagram.GetSubsystemByName("safety_filter").GetMyContextFromRoot(context))
+        stops = tuple(int(v) for v in (final_stops if len(final_stops) else logged[-1]))
     return SimulationResult(
         scenario=scenario, controller=scenario.controller, times=times,
         states=states.reshape(len(times), N, STATE_SIZE), command_times=ctimes,
         commands=commands.reshape(len(ctimes), N, INPUT_SIZE),
         diagnostics={f: diag[:, m] for m, f in enumerate(fields)},
-        wall_time=wall, sim_time=float(context.get_time()), termination=termination)
+        wall_time=wall, sim_time=float(context.get_time()), termination=termination,
+        safety_stops=stops)
 
 
 def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) -> SimulationResult:

@@ -31,6 +31,9 @@ def _scenario_for(job: dict):
 
     if job.get("scenario"):
         scenario = load_scenario(job["scenario"])
+    elif job.get("walkers"):
+        from .scenarios import walker_scenario
+        scenario = walker_scenario(int(job["seed"]))
     else:
         scenario = random_scenario(int(job["agents"]), int(job["seed"]))
     scenario.controller = job["controller"]
@@ -365,9 +368,9 @@ def plot_table1(results: list, controllers, out: Path) -> list:
 
 def run_table1(trials: int, agents: int, out: Path, controllers=("homotopy", "baseline", "nh-orca"),
                workers: int = 1, scheduler=None, resume=False, time_limit=None, progress=True,
-               solver=None, overrides=()) -> dict:
+               solver=None, overrides=(), first_seed: int = 0) -> dict:
     out = Path(out)
-    jobs = table1_jobs(trials, agents, controllers, time_limit, solver=solver)
+    jobs = table1_jobs(trials, agents, controllers, time_limit, first_seed, solver=solver)
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "table1", overrides)
     summary = table1_summary(results, controllers)
     md = table1_markdown(summary, trials, agents)
@@ -536,30 +539,136 @@ def run_prefilter_rank(trials: int, agent_counts, out: Path, workers: int = 1, s
 
 
 # --------------------------------------------------------------------------------------
+# Walkers who never yield (issue 16)
+# --------------------------------------------------------------------------------------
+
+WALKER_VARIANTS = (  # (label, controller, overrides)
+    ("homotopy", "homotopy", ()),
+    ("homotopy, walker a player (paper)", "homotopy", ("prediction.mode=player",)),
+    ("baseline", "baseline", ()),
+    ("baseline, walker a player", "baseline", ("prediction.mode=player",)),
+    ("nh-orca", "nh-orca", ()),
+)
+
+
+def walker_jobs(trials: int, variants=WALKER_VARIANTS, solver=None, overrides=(), first_seed: int = 0,
+                time_limit=None) -> list:
+    """One job per (seed, variant); a variant's own overrides come before the sweep's."""
+    return [{"kind": "run", "walkers": True, "agents": 0, "seed": first_seed + t, "controller": c,
+             "variant": label, "time_limit": time_limit, **({"solver": solver} if solver else {}),
+             **({"set": ";".join([*sets, *overrides])} if sets or overrides else {})}
+            for t in range(trials) for label, c, sets in variants]
+
+
+def walkers_summary(results: list, variants=WALKER_VARIANTS) -> dict:
+    """Per variant: runs, success, timeouts, collisions (with walkers, caused by a robot,
+    between robots), closest approach to a walker, completion time; and per walker kind."""
+    from .scenarios import WALKER_KINDS
+
+    summary = {}
+    for label, _, _ in variants:
+        runs = [r for r in results if r["job"].get("variant") == label]
+        ok = [r for r in runs if r["status"] == "ok"]
+        m = [r["metrics"] for r in ok]
+        robots = [a for x in m for a in x["agents"] if not a["scripted"] and not a.get("observed")]
+        per_kind = {}
+        for kind_index, kind in enumerate(WALKER_KINDS):
+            mk = [r["metrics"] for r in ok if r["job"]["seed"] % len(WALKER_KINDS) == kind_index]
+            per_kind[kind] = {"runs": len(mk), "success": sum(x["success"] for x in mk),
+                              "walker_collisions": sum(x["walker_collisions"] for x in mk)}
+        walker_d = [x["min_walker_distance"] for x in m if x["min_walker_distance"] is not None]
+        summary[label] = {
+            "runs": len(runs), "crashes": len(runs) - len(ok),
+            "success": sum(x["success"] for x in m),
+            "timeouts": sum(not all(a["reached"] for a in x["agents"] if not a["scripted"] and not a.get("observed"))
+                            for x in m),
+            "walker_collisions": sum(x["walker_collisions"] for x in m),
+            "robot_caused_collisions": sum(x["robot_caused_collisions"] for x in m),
+            "runs_with_collisions": sum(x["collisions"] > 0 for x in m),
+            "robot_robot_collisions": sum(x["collisions"] - x["walker_collisions"] for x in m),
+            "min_walker_distance": _mean_std(walker_d),
+            "closest_walker_distance": min(walker_d) if walker_d else None,
+            "completion_time": _mean_std(a["completion_time"] for a in robots if a["reached"]),
+            "safety_stops": sum(sum(x.get("safety_stops", {}).values()) for x in m),
+            "per_kind": per_kind,
+        }
+    return summary
+
+
+def walkers_markdown(summary: dict, trials: int) -> str:
+    lines = [f"Walkers who never yield: {trials} seeded scenarios (2-4 robots, one walker at 0.2-0.45 m/s)", "",
+             "| controller | success | timeouts | collisions with the walker (robot caused) | "
+             "robot-robot collisions | min distance to the walker [m], mean ± std (closest) | "
+             "completion time [s] | safety stops | crashes |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for label, s in summary.items():
+        d = s["min_walker_distance"]
+        dist = "-" if d["mean"] is None else f"{d['mean']:.2f} ± {d['std']:.2f} ({s['closest_walker_distance']:.2f})"
+        lines.append(f"| {label} | {s['success']}/{s['runs']} | {s['timeouts']} | "
+                     f"{s['walker_collisions']} ({s['robot_caused_collisions']}) | {s['robot_robot_collisions']} | "
+                     f"{dist} | {_fmt(s['completion_time'])} | {s['safety_stops']} | {s['crashes']} |")
+    kinds = next(iter(summary.values()))["per_kind"] if summary else {}
+    lines += ["", "Per walker kind, success (collisions with the walker):", "",
+              "| controller | " + " | ".join(kinds) + " |", "|---|" + "---|" * len(kinds)]
+    for label, s in summary.items():
+        lines.append(f"| {label} | " + " | ".join(
+            f"{k['success']}/{k['runs']} ({k['walker_collisions']})" for k in s["per_kind"].values()) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def run_walkers(trials: int, out: Path, workers: int = 1, scheduler=None, resume=False,
+                progress=True, solver=None, overrides=(), variants=WALKER_VARIANTS, first_seed: int = 0,
+                time_limit=None) -> dict:
+    """``homogame benchmark walkers``: every variant on ``trials`` seeded walker scenarios
+    (``scenarios.walker_scenario``); a table and the runs, resumable and parallel."""
+    out = Path(out)
+    jobs = walker_jobs(trials, variants, solver, overrides, first_seed, time_limit)
+    for j in jobs[:len(variants)]:
+        j["keep_trajectory"] = True
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "walkers")
+    summary = walkers_summary(results, variants)
+    md = walkers_markdown(summary, trials)
+    (out / "walkers.md").write_text(md)
+    (out / "walkers.json").write_text(json.dumps({"trials": trials, "summary": summary,
+                                                  "complete": len(results) == len(jobs)}, indent=2) + "\n")
+    firsts = [r for r in results if r.get("trajectory") and r["status"] == "ok"]
+    if firsts:
+        _plot_stored_trajectories(firsts, out / "walkers_trajectories.png",
+                                  lambda r: f"{r['job']['variant']} (seed {r['job']['seed']})")
+    return {"markdown": md, "summary": summary, "results": results}
+
+
+# --------------------------------------------------------------------------------------
 # Paired comparison of two sweeps (e.g. SNOPT vs SQP-RTI Table I)
 # --------------------------------------------------------------------------------------
 
 
-def paired_comparison(dir_a: Path, dir_b: Path, controller: str = "homotopy") -> str:
-    """Markdown: B against A on the seeds both ran, path length and completion time over the
-    agents of runs both finished (the fair way to compare modes that time out differently)."""
-    def runs(d):
+def paired_comparison(dir_a: Path, dir_b: Path, controller: str = "homotopy",
+                      controller_b: str | None = None) -> str:
+    """Markdown: B against A on the seeds both ran (``controller`` in A, ``controller_b``,
+    default the same, in B: the folders may be one sweep), path length and completion time
+    over the agents of runs both finished (the fair way to compare modes that time out
+    differently), mean inter-agent distance over those runs."""
+    controller_b = controller_b or controller
+
+    def runs(d, name):
         out = {}
         for r in load_results(Path(d) / "results.jsonl").values():
-            if r.get("status") == "ok" and r["job"]["controller"] == controller:
+            if r.get("status") == "ok" and r["job"]["controller"] == name:
                 out[(r["job"].get("agents"), r["job"]["seed"])] = r["metrics"]
         return out
 
-    a, b = runs(dir_a), runs(dir_b)
+    a, b = runs(dir_a, controller), runs(dir_b, controller_b)
     seeds = sorted(set(a) & set(b))
     if not seeds:
-        raise ValueError(f"no {controller} runs in common between {dir_a} and {dir_b}")
+        raise ValueError(f"no {controller}/{controller_b} runs in common between {dir_a} and {dir_b}")
     both = [k for k in seeds if a[k]["success"] and b[k]["success"]]
 
     def column(m, field):
         return np.array([x[field] for k in both for x in m[k]["agents"] if not x["scripted"]], float)
 
-    lines = [f"{controller}: {dir_b} against {dir_a}, {len(seeds)} common runs, "
+    name = controller if controller_b == controller else f"{controller_b} (B) against {controller} (A)"
+    lines = [f"{name}: {dir_b} against {dir_a}, {len(seeds)} common runs, "
              f"{len(both)} finished by both", "",
              "| | A | B | B vs A | median per-agent B - A |", "|---|---|---|---|---|",
              f"| success | {sum(a[k]['success'] for k in seeds)} | {sum(b[k]['success'] for k in seeds)} | | |",
@@ -569,4 +678,9 @@ def paired_comparison(dir_a: Path, dir_b: Path, controller: str = "homotopy") ->
         if va.size:
             lines.append(f"| {field} [{unit}] | {va.mean():.3f} | {vb.mean():.3f} | "
                          f"{100 * (vb.mean() / va.mean() - 1):+.1f} % | {np.median(vb - va):+.3f} |")
+    runs_a = np.array([a[k].get("mean_inter_agent_distance") for k in both], float)
+    runs_b = np.array([b[k].get("mean_inter_agent_distance") for k in both], float)
+    if runs_a.size and np.all(np.isfinite(runs_a)) and np.all(np.isfinite(runs_b)):
+        lines.append(f"| mean_inter_agent_distance [m], per run | {runs_a.mean():.3f} | {runs_b.mean():.3f} | "
+                     f"{100 * (runs_b.mean() / runs_a.mean() - 1):+.1f} % | {np.median(runs_b - runs_a):+.3f} |")
     return "\n".join(lines)

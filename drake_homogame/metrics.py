@@ -28,6 +28,38 @@ def count_collisions(states: np.ndarray, robot_radius: float) -> int:
     return int(np.count_nonzero(entering))
 
 
+CAUSED_SPEED = 0.05  # m/s: a robot closing in faster than this at a collision's closest approach caused it
+
+
+def walker_contacts(times: np.ndarray, states: np.ndarray, driven, robot_radius: float) -> dict:
+    """Between each driven robot and each agent we don't command (a walker): the closest
+    distance, the collisions (entries into centre distance < 2 r) and the collisions the robot
+    caused (at the collision's closest approach the robot moved towards the walker faster than
+    ``CAUSED_SPEED``: a walker walking into a robot that stands or backs off is not the robot's)."""
+    driven = np.asarray(driven, bool)
+    robots, walkers = np.flatnonzero(driven), np.flatnonzero(~driven)
+    out = {"min_walker_distance": None, "walker_collisions": 0, "robot_caused_collisions": 0}
+    if not len(robots) or not len(walkers) or len(times) < 2:
+        return out
+    velocity = np.gradient(states[:, :, :2], times, axis=0)                   # (S, N, 2)
+    closest = np.inf
+    for r in robots:
+        for w in walkers:
+            gap = states[:, w, :2] - states[:, r, :2]
+            d = np.hypot(gap[:, 0], gap[:, 1])
+            closest = min(closest, float(d.min()))
+            inside = d < 2.0 * robot_radius
+            starts = np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
+            for k0 in starts:
+                k1 = k0 + int(np.argmax(~inside[k0:])) if not inside[k0:].all() else len(d)
+                k = k0 + int(np.argmin(d[k0:k1]))
+                towards = float(velocity[k, r] @ gap[k] / max(d[k], 1e-9))
+                out["walker_collisions"] += 1
+                out["robot_caused_collisions"] += int(towards > CAUSED_SPEED)
+    out["min_walker_distance"] = closest
+    return out
+
+
 def _stats(values: np.ndarray) -> dict:
     values = np.asarray(values, dtype=float)
     if values.size == 0:
@@ -75,6 +107,9 @@ def compute_metrics(result) -> dict:
         "agents": agents,
         "step_time_ms": {f.removesuffix("_ms"): _stats(diag[f]) for f in TIMING_FIELDS if f in diag},
     }
+    metrics.update(walker_contacts(times, states, driven, sim.robot_radius))
+    metrics["safety_stops"] = dict(zip(("proximity", "predicted"),
+                                       (int(v) for v in getattr(result, "safety_stops", (0, 0)))))
     if "class_switches" in diag and len(diag["class_switches"]):
         metrics["class_switches"] = int(diag["class_switches"][-1])
     return metrics

@@ -103,7 +103,8 @@ def _class_label(signature: dict) -> str:
 
 
 def plot_homotopy_paths(scenario, positions, plan, path) -> Path:
-    """Each agent's class-representative paths among the others' disks (like the paper's Fig. 5e)."""
+    """Each agent's class-representative paths among the others' disks (like the paper's Fig. 5e);
+    a disk is where the agent's planner placed the other (an arrow from where it is now)."""
     names = scenario.agent_names
     N = scenario.num_agents
     cols = min(N, 3)
@@ -116,8 +117,13 @@ def plot_homotopy_paths(scenario, positions, plan, path) -> Path:
             continue
         for j in range(N):
             if j != i:
-                ax.add_patch(Circle(positions[j], r, fc="0.85", ec="0.4"))
-                ax.annotate(names[j], positions[j], ha="center", va="center", fontsize=8)
+                # the disk where i's planner placed j (planner.others: predicted: where they meet)
+                at = positions[j] if plan.seen is None else plan.seen[i][j]
+                ax.add_patch(Circle(at, r, fc="0.85", ec="0.4"))
+                ax.annotate(names[j], at, ha="center", va="center", fontsize=8)
+                if plan.seen is not None and np.hypot(*(at - positions[j])) > 1e-6:
+                    ax.plot(*positions[j], "o", color="0.5", ms=4)
+                    ax.annotate("", at, positions[j], arrowprops={"arrowstyle": "->", "color": "0.5"})
         cmap = plt.get_cmap("viridis")
         paths = plan.per_agent[i]
         for n, p in enumerate(paths):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import AgentConfig, Scenario, validate_scenario
+from .config import AgentConfig, Scenario, ScenarioError, ScriptedConfig, validate_scenario
 
 MIN_SEPARATION = 1.2
 
@@ -65,3 +65,81 @@ def along_straight_lines(agents, fraction: float) -> np.ndarray:
     starts = np.array([a.start[:2] for a in agents], dtype=float)
     goals = np.array([a.goal for a in agents], dtype=float)
     return starts + fraction * (goals - starts)
+
+
+WALKER_KINDS = ("crossing", "head-on", "diagonal", "stop-and-go", "reversing", "standing")
+WALKER_TURN_RATE = 2.0  # rad/s: a person turns on the spot
+
+
+def _meeting_point(agents) -> np.ndarray:
+    """The point closest, in least squares, to every robot's straight line: where they meet."""
+    A, b = np.zeros((2, 2)), np.zeros(2)
+    for a in agents:
+        s, g = np.asarray(a.start[:2]), np.asarray(a.goal)
+        u = (g - s) / np.linalg.norm(g - s)
+        M = np.eye(2) - np.outer(u, u)
+        A += M
+        b += M @ s
+    return np.linalg.solve(A + 1e-9 * np.eye(2), b)
+
+
+def walker_agent(kind: str, robots, rng, v_ref: float = 0.5) -> AgentConfig:
+    """A walker who never yields, of one of ``WALKER_KINDS``, among the ``robots``, at
+    U(0.2, 0.45) m/s (module docstring of ``walker_scenario``)."""
+    meet = _meeting_point(robots)
+    speed = float(rng.uniform(0.2, 0.45))
+    arrive = np.mean([np.linalg.norm(meet - a.start[:2]) for a in robots]) / v_ref  # s, robots at the middle
+    heading = rng.uniform(0.0, 2 * np.pi)
+    u = np.array([np.cos(heading), np.sin(heading)])
+    waits: list = []
+    if kind in ("crossing", "stop-and-go", "reversing"):
+        start = meet - u * speed * arrive * rng.uniform(0.8, 1.2)  # at the middle with the robots
+        through = meet
+        end = start if kind == "reversing" else meet + u * 3.5
+        waypoints = [through, end]
+        if kind == "stop-and-go":
+            waits = [float(rng.uniform(2.0, 5.0)), 0.0]
+    elif kind == "head-on":
+        r = robots[int(rng.integers(len(robots)))]
+        s, g = np.asarray(r.start[:2]), np.asarray(r.goal)
+        along = (s - g) / np.linalg.norm(s - g)
+        start = g - 0.8 * along + rng.uniform(-0.2, 0.2) * np.array([-along[1], along[0]])
+        waypoints = [s + 1.0 * along]
+    elif kind == "diagonal":
+        through = meet + rng.uniform(-0.6, 0.6, 2)
+        start = through - u * 3.2
+        waypoints = [through, through + u * 3.2]
+    else:  # standing next to a robot's path, for the whole run
+        r = robots[int(rng.integers(len(robots)))]
+        s, g = np.asarray(r.start[:2]), np.asarray(r.goal)
+        along = (g - s) / np.linalg.norm(g - s)
+        side = rng.choice([-1.0, 1.0]) * rng.uniform(0.8, 1.2)
+        start = s + rng.uniform(0.35, 0.65) * (g - s) + side * np.array([-along[1], along[0]])
+        waypoints = [start]
+    first = np.asarray(waypoints[0]) - start
+    theta = float(np.arctan2(first[1], first[0])) if np.hypot(*first) > 1e-6 else heading
+    pts = [[float(p[0]), float(p[1])] for p in waypoints]
+    return AgentConfig(name="H", start=[float(start[0]), float(start[1]), theta], goal=pts[-1],
+                       scripted=ScriptedConfig(waypoints=pts, speed=speed, waits=waits,
+                                               turn_rate=WALKER_TURN_RATE))
+
+
+def walker_scenario(seed: int, base: Scenario | None = None) -> Scenario:
+    """A seeded crossing of 2-4 robots (``random_agents``) with one walker H who never yields
+    (``walker_agent``), of kind ``WALKER_KINDS[seed % 6]``: crossing the robots' meeting point
+    when they get there, head-on along a robot's path, diagonal through the middle, stopping
+    in the middle for 2-5 s and walking on, walking into the middle and back, or standing
+    0.8-1.2 m beside a robot's path. Redrawn until the starts and goals are valid."""
+    import copy
+
+    rng = np.random.default_rng([seed, 16])
+    kind = WALKER_KINDS[seed % len(WALKER_KINDS)]
+    for attempt in range(200):
+        robots = random_agents(int(rng.integers(2, 5)), seed * 1000 + attempt)
+        scenario = copy.deepcopy(base) if base is not None else Scenario()
+        scenario.agents = robots + [walker_agent(kind, robots, rng, scenario.control.v_ref)]
+        try:
+            return validate_scenario(scenario)
+        except ScenarioError:
+            continue
+    raise ValueError(f"seed: no valid walker scenario for seed {seed}")  # pragma: no cover

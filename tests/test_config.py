@@ -19,7 +19,7 @@ def test_agents_only_file_takes_paper_defaults():
     assert (s.control.dt, s.control.horizon) == (0.1, 40)
     assert (s.limits.v_min, s.limits.v_max, s.limits.omega_min, s.limits.omega_max) == (0.0, 0.55, -0.5, 0.5)
     assert (s.weights.w_x, s.weights.w_y, s.weights.w_v, s.weights.w_omega) == (100, 100, 1, 30)
-    assert s.game.solver == "snopt" and s.game.min_distance == 1.0
+    assert s.game.solver == "sqp-rti" and s.game.min_distance == 1.0
 
 
 def test_unnamed_agents_get_default_names():

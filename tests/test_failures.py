@@ -8,6 +8,7 @@ from drake_homogame.plotting import animate_trajectories
 
 
 def test_forced_solver_failures_are_counted_and_the_run_completes(crossing, tmp_path):
+    crossing.game.solver = "snopt"
     crossing.game.major_iterations_limit = 1
     crossing.game.iterations_limit = 1
     crossing.simulation.time_limit = 2.0

@@ -184,6 +184,25 @@ def test_homotopy_game_drives_two_jackals_over_rosbridge_around_an_observed_pers
     assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
 
 
+def test_rehearsal_with_a_person_walking_through_the_crossing_then_standing_by_a_path(tmp_path):
+    """The person (observed only, predicted at constant velocity) walks through the middle of
+    the crossing, then stands 1.3 m beside R1's path: both robots still reach their goals."""
+    scenario = load_scenario(LAB)
+    person = next(a for a in scenario.agents if a.name == "H")
+    person.scripted.waypoints = [[0.2, 0.2], [-0.9, -1.3]]
+    person.scripted.speed = 0.35
+    rig = FakeJackalLab.from_scenario(scenario)
+    scenario.plant.host, scenario.plant.port = "127.0.0.1", rig.start()
+    try:
+        result = run_on_jackals(scenario, tmp_path / "run.mcap")
+        metrics = compute_metrics(result)
+        assert result.termination == "goals reached" and metrics["success"]
+        assert metrics["collisions"] == 0 and metrics["min_walker_distance"] >= 0.7
+        assert rig.pose("H")[:2] == pytest.approx([-0.9, -1.3], abs=0.15)   # it walked its script
+    finally:
+        rig.stop()
+
+
 # ---------------------------------------------------------------- faults
 def test_silent_vicon_subject_zeroes_commands_within_0_3_s_and_latches(lab):
     scenario, rig = lab

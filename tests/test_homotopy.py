@@ -3,7 +3,7 @@
 import numpy as np
 
 from drake_homogame.config import PlannerConfig
-from drake_homogame.homotopy import h_signature, plan_agent, winding_codes
+from drake_homogame.homotopy import h_signature, plan_agent, plan_all, winding_codes
 from drake_homogame.homotopy.planner import build_agent_graph, smooth_and_discretize
 
 STEP = 0.05  # v_ref * dt with the defaults
@@ -102,3 +102,65 @@ def test_touching_agents_form_a_composite_obstacle():
         assert p.codes != (0, 0)
         near_x = p.points[np.abs(p.points[:, 0]) < 0.05]
         assert np.all(np.abs(near_x[:, 1]) > 0.45)
+
+
+def _crossing_in_front():
+    """Agent A drives east along y = 0; B stands on A's line 1.5 m ahead, walking north at
+    v_ref: when A gets there (3 s later), B is 1.5 m clear of the line."""
+    from drake_homogame.config import ControlConfig
+
+    positions = np.array([[-3.0, 0.0], [-1.5, 0.0]])
+    goals = np.array([[3.0, 0.0], [-1.5, 4.0]])
+    return positions, goals, ControlConfig()
+
+
+def test_an_agent_that_will_have_crossed_does_not_remove_the_straight_class():
+    from drake_homogame.homotopy import predicted_encounters
+
+    positions, goals, control = _crossing_in_front()
+    seen = predicted_encounters(positions, goals, None, control)
+    assert seen[0, 1, 1] > 1.0   # A meets B where B will be: well north of A's line
+    paths = plan_all(positions, goals, P, STEP, seen=seen)[0]
+    straight = [p for p in paths if p.codes == (0,)]
+    assert straight and straight[0].length == np.linalg.norm(goals[0] - positions[0])
+    assert np.abs(straight[0].points[:, 1]).max() < 1e-9
+    # The paper's snapshot: B is a disk on A's line, so A has no straight class, only detours.
+    frozen = plan_all(positions, goals, P, STEP)[0]
+    assert all(p.codes != (0,) for p in frozen)
+    assert min(p.length for p in frozen) > 6.3
+
+
+def test_agents_meeting_head_on_are_placed_where_they_will_pass():
+    from drake_homogame.config import ControlConfig
+    from drake_homogame.homotopy import predicted_encounters
+
+    positions = np.array([[-3.0, 0.0], [3.0, 0.05]])
+    goals = np.array([[3.0, 0.0], [-3.0, 0.05]])
+    seen = predicted_encounters(positions, goals, None, ControlConfig())
+    np.testing.assert_allclose(seen[0, 1], [0.0, 0.05], atol=0.03)   # the meeting point
+    names = ["A", "B"]
+    sides = {p.signature(names)["B"] for p in plan_all(positions, goals, P, STEP, seen=seen)[0]}
+    assert sides == {"S", "CW"}   # B just left of the line: keep it on the left (S, as the line) or right
+
+
+def test_paper_snapshot_reproduces_the_classes_of_the_published_planner():
+    """planner.others: snapshot on fixed configurations: the classes (codes, lengths) and the
+    top-K the planner gave before predictions were added."""
+    from drake_homogame.config import Scenario
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import along_straight_lines, random_agents
+
+    s = Scenario(agents=random_agents(5, 7))
+    s.planner.others = "snapshot"
+    c = s.control
+    goals = np.array([a.goal for a in s.agents])
+    plan = homotopy_plan(along_straight_lines(s.agents, 0.35), goals, s.planner, s.prefilter,
+                         c.v_ref * c.dt, c.dt)
+    got = [[(p.codes, round(p.length, 3)) for p in paths] for paths in plan.per_agent]
+    assert got == [
+        [((0, 0, -1, -1), 5.995), ((1, 1, 0, 0), 6.235)],
+        [((0, 0, 0, 0), 3.921), ((0, 0, 1, 1), 4.805)],
+        [((0, 1, 0, 0), 4.609)],
+        [((1, 0, 0, 0), 5.355), ((0, -1, -1, 0), 5.687), ((1, 0, 0, 1), 6.581)],
+        [((1, 0, 0, 0), 6.197), ((0, -1, -1, -1), 6.767)]]
+    assert [t.choice for t in plan.top] == [(1, 0, 0, 2, 0), (1, 0, 0, 1, 0), (1, 1, 0, 2, 0), (1, 0, 0, 0, 0)]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drake_homogame.cli import main
-from drake_homogame.config import load_scenario
+from drake_homogame.config import apply_overrides, load_scenario, preset_assignments
 from drake_homogame.diagram import simulate
 from drake_homogame.dynamics import rollout
 from drake_homogame.game.homotopy_game import HomotopyGame
@@ -46,6 +46,7 @@ def _mid_crossing(scenario, fraction=0.35):
 
 @pytest.mark.parametrize("fraction", [0.25, 0.3, 0.35])
 def test_solved_candidates_satisfy_the_homotopy_constraints_and_keep_their_class(crossing, fraction):
+    crossing.game.solver = "snopt"  # converged, to the constraints' accuracy
     x, goals = _mid_crossing(crossing, fraction)
     c = crossing.control
     plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
@@ -96,12 +97,17 @@ def test_representative_scenario_reaches_goals_without_collision(representative)
     assert "class_switches" in m
 
 
+def paper(scenario):
+    return apply_overrides(scenario, preset_assignments(DIAGRAMS / "presets" / "paper.yaml"))
+
+
 @pytest.fixture(scope="module")
 def first_nine_seconds():
-    """The representative crossing's first 9 s (the crossing itself), lambda_pen 0 and 100."""
+    """The representative crossing's first 9 s (the crossing itself) in the paper's
+    configuration, lambda_pen 0 and 100."""
     results = {}
     for lam in (0.0, 100.0):
-        scenario = load_scenario(DIAGRAMS / "three_robot_crossing.yaml")
+        scenario = paper(load_scenario(DIAGRAMS / "three_robot_crossing.yaml"))
         scenario.homotopy.lambda_pen = lam
         scenario.simulation.time_limit = 9.0
         results[lam] = simulate(scenario)
@@ -128,6 +134,28 @@ def test_every_class_switch_is_explained_by_the_penalised_costs(first_nine_secon
     assert compute_metrics(result)["class_switches"] == int(d["class_switches"][-1])
 
 
+def test_the_selected_candidate_has_the_lowest_arrival_score_and_the_free_candidate_competes():
+    """Our configuration: the score is the summed estimated arrival time plus lambda_time per
+    switch; the free candidate (slot K) is one of them, and leaving it (or going to it)
+    costs lambda_time."""
+    scenario = load_scenario(DIAGRAMS / "three_robot_crossing.yaml")
+    scenario.simulation.time_limit = 6.0
+    d = simulate(scenario).diagnostics
+    K = scenario.prefilter.top_k
+    costs = np.stack([d[f"cost_{k}"] for k in range(K + 1)], axis=1)
+    penalties = np.stack([d[f"penalty_{k}"] for k in range(K + 1)], axis=1)
+    solved = np.flatnonzero(d["solved"] > 0.5)
+    assert len(solved) == len(d["solved"])
+    for t in solved:
+        sel = int(d["selected"][t])
+        assert costs[t, sel] == np.min(costs[t])
+        assert costs[t, sel] < 20.0 * scenario.num_agents  # summed arrival times [s], not Phi_h
+    lam = scenario.homotopy.lambda_time
+    for t in solved[1:]:
+        if int(d["selected"][t]) != int(d["selected"][t - 1]) and K in (int(d["selected"][t]), int(d["selected"][t - 1])):
+            assert penalties[t, int(d["selected"][t])] >= lam  # a switch from or to the free candidate paid
+
+
 def test_switching_penalty_reduces_class_switches(first_nine_seconds):
     switches = {lam: int(r.diagnostics["class_switches"][-1]) for lam, r in first_nine_seconds.items()}
     assert switches[0.0] >= switches[100.0]
@@ -137,15 +165,22 @@ def test_irrational_agent_homotopy_succeeds_and_baseline_is_reported(tmp_path):
     assert main(["compare", str(DIAGRAMS / "irrational_crossing.yaml"), "--out", str(tmp_path)]) == 0
     hom = json.loads((tmp_path / "homotopy" / "metrics.json").read_text())
     base = json.loads((tmp_path / "baseline" / "metrics.json").read_text())
-    assert hom["success"] and hom["collisions"] == 0
     assert [a["scripted"] for a in hom["agents"]] == [False, False, True]
-    # The paper: the baseline fails here. Ours completes the run, but R3 gets closer to the
-    # others than under the homotopy game (see the issue note for the figures).
-    assert base["min_inter_agent_distance"] < hom["min_inter_agent_distance"]
+    # R3 predicted (constant velocity), not a player: both games keep their distance from it.
+    for m in (hom, base):
+        assert m["success"] and m["collisions"] == 0 and m["min_walker_distance"] >= 0.95
     assert (tmp_path / "comparison.png").read_bytes()[:4] == b"\x89PNG"
+    # The paper's configuration (R3 a player of the game, which has it yield): its baseline
+    # comes closer to R3 than its homotopy game does.
+    assert main(["compare", str(DIAGRAMS / "irrational_crossing.yaml"), "--preset", "paper",
+                 "--out", str(tmp_path / "paper")]) == 0
+    hom = json.loads((tmp_path / "paper" / "homotopy" / "metrics.json").read_text())
+    base = json.loads((tmp_path / "paper" / "baseline" / "metrics.json").read_text())
+    assert hom["success"] and base["min_walker_distance"] < hom["min_walker_distance"]
 
 
 def test_all_candidates_failing_does_not_crash(crossing):
+    crossing.game.solver = "snopt"
     crossing.game.major_iterations_limit = 1
     crossing.game.iterations_limit = 1
     crossing.simulation.time_limit = 1.5
@@ -154,3 +189,50 @@ def test_all_candidates_failing_does_not_crash(crossing):
     assert result.sim_time == 1.5
     assert m["solver_failures"] >= 10 and m["collisions"] == 0
     assert np.all(result.diagnostics["selected"] == -1)
+
+
+class _FailsWhenWarm:
+    """A stand-in OCP: a solve from a warm start fails, one from the references succeeds."""
+
+    def __init__(self, ocp):
+        self.ocp, self.calls = ocp, []
+        self.distance_variant = self
+
+    def guess_from_references(self, x, refs):
+        return self.ocp.guess_from_references(x, refs)
+
+    def solve(self, x, refs, X0, U0, *steps):
+        from drake_homogame.game.ocp import OcpSolution
+
+        cold = np.allclose(X0, self.ocp.guess_from_references(x, refs)[0])
+        self.calls.append("references" if cold else "warm")
+        return OcpSolution(cold, 0 if cold else -2, 1.0 if cold else np.inf, X0, U0, 0.001, "stub")
+
+
+def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_baseline(crossing):
+    """When every warm-started solve fails, the homotopy game solves each of those candidates
+    again from its references before it falls back: what the baseline game does with its
+    single solve."""
+    from drake_homogame.game.baseline import BaselineGame
+    from drake_homogame.game.mpc import PlanMemory
+
+    x, goals = _mid_crossing(crossing, 0.2)
+    c = crossing.control
+    plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    game = HomotopyGame(crossing)
+    _, memory, diag = game.step(x, game.initial_memory(), plan)   # real solves: the warm starts
+    warm = int(np.sum(np.isfinite([diag[f"cost_{k}"] for k in range(game.slots)])))
+    assert warm >= 2
+    stub = _FailsWhenWarm(game.ocp)
+    game.solver.ocp = stub
+    _, _, diag = game.step(x, memory, plan)
+    assert stub.calls == ["warm"] * warm + ["references"] * warm
+    assert diag["solved"] == 1.0 and diag["failures"] == 0.0
+    X0, U0 = game.ocp.guess_from_references(x, game.references(x, plan.top[0]))
+
+    baseline = BaselineGame(crossing)
+    base_stub = _FailsWhenWarm(baseline.ocp)
+    baseline.ocp = base_stub
+    memory = PlanMemory(True, 0, X0 + 0.3, U0)
+    command, _, diag = baseline.step(x, baseline._packer.pack(**memory.as_arrays()))
+    assert base_stub.calls == ["warm", "references"] and diag["solved"] == 1.0

@@ -17,7 +17,9 @@ from drake_homogame.systems import UnicycleRobot
 @pytest.fixture(scope="module")
 def solved():
     scenario = load_scenario_text(CROSSING)
-    # Tight feasibility, so the dynamics residual the solver leaves is far below what we check.
+    # SNOPT with tight feasibility, so the dynamics residual it leaves is far below what we
+    # check (SQP-RTI's plan is its QP's linearized states).
+    scenario.game.solver = "snopt"
     scenario.game.major_feasibility_tolerance = 1e-7
     game = BaselineGame(scenario)
     x0 = np.array([a.start for a in scenario.agents])

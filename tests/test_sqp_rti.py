@@ -34,6 +34,7 @@ def _part_way(scenario, fraction):
 @pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
 def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
     crossing.game.rti_qp_solver = qp_solver
+    crossing.game.solver = "snopt"
     game = BaselineGame(crossing)           # SNOPT
     x0 = np.array([a.start for a in crossing.agents])
     goals = np.array([a.goal for a in crossing.agents])
@@ -232,6 +233,7 @@ def test_after_a_tick_where_every_candidate_fails_the_next_continues_from_its_it
 
     crossing.game.solver = "sqp-rti"
     crossing.game.rti_violation_tolerance = 1e-12   # no step passes the check
+    crossing.homotopy.free_candidate = False        # (its distance rows can all be inactive)
     game = HomotopyGame(crossing)
     x, plan = _part_way(crossing, 0.3)
     solved = len(plan.top[:game.K])

@@ -9,16 +9,19 @@ import numpy as np
 
 from ..config import Scenario
 from ..references import time_indexed_reference
-from .mpc import Packer, PlanMemory, receding_horizon_tick
+from ..prediction import Roles
+from .mpc import Packer, PlanMemory, obstacle_margin, receding_horizon_tick, solve_warm_then_cold
 from . import make_ocp
 from .ocp import OcpSolution
 
 
 class BaselineGame:
-    """Straight-line references tau_b from each agent's start to its goal, solved with g_b.
+    """Straight-line references tau_b from each player's start to its goal, solved with g_b.
 
-    The game interface used by ``PotentialGameMpc``: ``step(x, memory, plan)`` returns the
-    command, the new memory vector and this tick's diagnostics.
+    The game interface used by ``PotentialGameMpc``: ``step(x, memory, plan, velocities)``
+    returns the command (every agent; zeros for a predicted one), the new memory vector and
+    this tick's diagnostics. Predicted agents (``Roles``) are data: their positions over the
+    horizon (``velocities``: the predictor's estimate) enter the OCP as obstacles.
     """
 
     needs_plan = False
@@ -29,34 +32,46 @@ class BaselineGame:
         self.scenario = scenario
         self.num_agents = scenario.num_agents
         self.horizon = scenario.control.horizon
-        self.paths = [np.array([a.start[:2], a.goal], dtype=float) for a in scenario.agents]
-        self.ocp = make_ocp(scenario.num_agents, scenario.control, scenario.limits,
-                            scenario.weights, scenario.game, coupling="distance")
-        self._packer = Packer(PlanMemory.shapes(self.num_agents, self.horizon))
+        self.roles = roles = Roles.of(scenario)
+        self.num_players = P = len(roles.players)
+        self.paths = [np.array([scenario.agents[n].start[:2], scenario.agents[n].goal], dtype=float)
+                      for n in roles.players]
+        self.ocp = make_ocp(P, scenario.control, scenario.limits, scenario.weights, scenario.game,
+                            coupling="distance", obstacles=len(roles.predicted),
+                            obstacle_margin=obstacle_margin(scenario))
+        self._driven = np.array(scenario.game_driven())[roles.players]
+        self._packer = Packer(PlanMemory.shapes(P, self.horizon))
         self.memory_size = self._packer.size
 
     def initial_memory(self) -> np.ndarray:
-        return self._packer.pack(**PlanMemory.empty(self.num_agents, self.horizon).as_arrays())
+        return self._packer.pack(**PlanMemory.empty(self.num_players, self.horizon).as_arrays())
+
+    def plan_memory(self, memory: np.ndarray) -> PlanMemory:
+        """The last applied plan of the players held in ``memory`` (``mpc.plan_from_next_tick``)."""
+        return PlanMemory.from_arrays(self._packer.unpack(memory))
 
     def references(self, x_init: np.ndarray) -> np.ndarray:
-        """tau_b (N, T+1, 2): time-indexed along each straight line from current progress."""
+        """tau_b (P, T+1, 2): time-indexed along each straight line from current progress
+        (``x_init``: the players' states)."""
         c = self.scenario.control
         return np.stack([time_indexed_reference(p, x[:2], c.v_ref, c.dt, c.horizon)
                          for p, x in zip(self.paths, x_init)])
 
-    def solve(self, x_init: np.ndarray, warm: Optional[tuple]) -> OcpSolution:
-        refs = self.references(x_init)
-        if warm is None:
-            warm = self.ocp.guess_from_references(x_init, refs)
-        return self.ocp.solve(x_init, refs, *warm)
+    def solve(self, x_init: np.ndarray, warm: Optional[tuple], obstacles=None) -> OcpSolution:
+        """The players' OCP from their states ``x_init``, away from ``obstacles``."""
+        return solve_warm_then_cold(self.ocp, x_init, self.references(x_init), warm, (), obstacles)
 
-    def step(self, x: np.ndarray, memory: np.ndarray, plan=None):
+    def step(self, x: np.ndarray, memory: np.ndarray, plan=None, velocities=None):
         s = self.scenario
         previous = PlanMemory.from_arrays(self._packer.unpack(memory))
-        tick = receding_horizon_tick(x, previous, s.limits, s.control.dt, self.solve,
-                                     s.game.min_distance, s.game.replay_tolerance, s.game_driven())
+        obstacles = self.roles.obstacles(x, velocities, s.control, s.prediction.hold_after)
+        xp = x[self.roles.players]
+        tick = receding_horizon_tick(xp, previous, s.limits, s.control.dt,
+                                     lambda x0, warm: self.solve(x0, warm, obstacles),
+                                     s.game.min_distance, s.game.replay_tolerance, self._driven,
+                                     obstacles)
         diag = {"game_ms": 1e3 * tick.solution.solve_time,
                 "status": float(tick.solution.status),
                 "solved": float(tick.solved),
                 "failures": 0.0 if tick.solved else 1.0}
-        return tick.command, self._packer.pack(**tick.memory.as_arrays()), diag
+        return self.roles.full_command(tick.command), self._packer.pack(**tick.memory.as_arrays()), diag

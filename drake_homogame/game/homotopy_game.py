@@ -28,7 +28,11 @@ import numpy as np
 from ..config import Scenario
 from ..references import time_indexed_reference
 from .parallel import CandidateSolver
-from .mpc import Packer, PlanMemory, fallback_tick, shifted_guess, success_tick
+from ..homotopy.signatures import winding_codes
+from ..references import arc_lengths, path_progress
+from ..prediction import Roles
+from .mpc import (Packer, PlanMemory, fallback_tick, obstacle_margin, shifted_guess,
+                  solve_warm_then_cold, success_tick)
 from . import make_ocp
 
 
@@ -44,25 +48,55 @@ def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | 
     return n * lambda_pen
 
 
+def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_tolerance: float) -> np.ndarray:
+    """Estimated arrival time [s] per agent of a solved candidate (``homotopy.selection:
+    arrival``): the first step k of the plan (N, T+1, 3) within ``goal_tolerance`` of the goal,
+    k dt; else the horizon T dt plus the rest of the agent's candidate path (``paths``, the
+    points) from the plan's end at v_ref. So a detour pays for its length, and a short path
+    for the wait it needs, in the same unit."""
+    T, dt = states.shape[1] - 1, control.dt
+    out = np.empty(len(states))
+    for i, (X, points) in enumerate(zip(states, paths)):
+        at_goal = np.flatnonzero(np.hypot(*(X[:, :2] - goals[i]).T) <= goal_tolerance)
+        if at_goal.size:
+            out[i] = at_goal[0] * dt
+        else:
+            rest = arc_lengths(points)[-1] - path_progress(points, X[-1, :2])
+            out[i] = T * dt + max(rest, 0.0) / control.v_ref
+    return out
+
+
+def arrival_lower_bound(x: np.ndarray, goals: np.ndarray, control, limits, goal_tolerance: float) -> float:
+    """A lower bound of the summed ``arrival_times`` of any plan from ``x``: each agent needs at
+    least (distance to the goal - tolerance) / v_max to get there, and otherwise counts T dt."""
+    need = np.maximum(np.hypot(*(goals - x[:, :2]).T) - goal_tolerance, 0.0) / limits.v_max
+    return float(np.sum(np.minimum(need, control.horizon * control.dt)))
+
+
 def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
     """tau (N, T+1, 2) along each agent's candidate path (points) from its progress."""
     return np.stack([time_indexed_reference(points, x[i], control.v_ref, control.dt, control.horizon)
                      for i, points in enumerate(paths)])
 
 
-def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple):
+def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
+                    obstacles=None, retry: bool = True):
     """One candidate from start to end, a lane's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
-    references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI)."""
+    references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
+    references when the warm-started solve fails, as the baseline game does
+    (``mpc.solve_warm_then_cold``; ``retry`` False: not). ``free``: the free candidate, solved
+    with the baseline's distance constraints (``ocp.distance_variant``) instead of g_h;
+    ``obstacles``: the predicted agents' positions."""
+    if free:
+        ocp = ocp.distance_variant
     refs = candidate_references(x, paths, control)
-    if cached is not None:
-        warm = shifted_guess(*cached[:2], x, cached[2], control.dt)
-    else:
-        warm = ocp.guess_from_references(x, refs)
-    return ocp.solve(x, refs, *warm, *steps)
+    warm = shifted_guess(*cached[:2], x, cached[2], control.dt) if cached is not None else None
+    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry)
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
+STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 
 
 class HomotopyGame:
@@ -75,20 +109,36 @@ class HomotopyGame:
         self.scenario = scenario
         N = self.num_agents = scenario.num_agents
         T = self.horizon = scenario.control.horizon
+        # players (decision variables; the planner plans for them) and predicted agents (data)
+        self.roles = roles = Roles.of(scenario)
+        P = self.num_players = len(roles.players)
+        self._driven = np.array(scenario.game_driven())[roles.players]
         self.K = K = scenario.prefilter.top_k
+        # slot K: the free candidate (homotopy.free_candidate), after the K of Pi_top
+        self.free = scenario.homotopy.free_candidate
+        S = self.slots = K + int(self.free)
+        self.goals = np.array([scenario.agents[n].goal for n in roles.players], dtype=float)
+        # the free candidate's paths: the baseline game's straight lines, start to goal
+        self.straight_paths = tuple(np.array([scenario.agents[n].start[:2], scenario.agents[n].goal],
+                                             dtype=float) for n in roles.players)
         h = scenario.homotopy
         self.separation = h.beta_o * h.r_o  # the margin beta_o r_o of g_h
-        ocp_args = (N, scenario.control, scenario.limits, scenario.weights, scenario.game,
-                    {"coupling": "homotopy", "beta_r": self.separation, "epsilon": h.epsilon})
+        ocp_args = (P, scenario.control, scenario.limits, scenario.weights, scenario.game,
+                    {"coupling": "homotopy", "beta_r": self.separation, "epsilon": h.epsilon,
+                     "with_distance": self.free, "obstacles": len(roles.predicted),
+                     "obstacle_margin": obstacle_margin(scenario)})
         self.ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
         self.solver = CandidateSolver(self.ocp, ocp_args, scenario.game.parallel_candidates)
         C = N - 1  # codes per agent (scenarios have at least 2 agents)
         self._packer = Packer({
-            **PlanMemory.shapes(N, T),
-            "has_previous": (1,), "previous_class": (N, C),
-            "cache_age": (1,), "cache_valid": (K,), "cache_class": (K, N, C),
-            "cache_states": (K, N, T + 1, 3), "cache_commands": (K, N, T, 2),
-            "cache_failed": (K,),
+            **PlanMemory.shapes(P, T),
+            "has_previous": (1,), "previous_class": (P, C), "previous_free": (1,),
+            # deadlock watch on the free candidate: where the players were, how long each has
+            # stood still short of its goal, how long the free candidate stays out
+            "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
+            "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
+            "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
+            "cache_failed": (S,),
         })
         # SQP-RTI iterates across ticks: a candidate that failed keeps its last iterate, and
         # its class gets game.rti_retry_steps QP steps from it at the next tick.
@@ -98,86 +148,170 @@ class HomotopyGame:
         # The selected joint class: the code (CW -1, S 0, CCW +1) of agent i w.r.t. agent j,
         # NaN on a fallback tick. Others are in index order, as in HomotopyPath.others.
         self.class_fields = tuple(f"class_{names[i]}_{names[j]}"
-                                  for i in range(N) for j in range(N) if j != i)
+                                  for i in roles.players for j in range(N) if j != i)
         self.diagnostic_fields = (
             "planner_ms", "prefilter_ms", "game_ms", "total_ms", "status", "solved", "failures",
             "class_switches", "selected", "feasible", "num_valid",
-            *[f"cost_{k}" for k in range(K)], *[f"penalty_{k}" for k in range(K)],
-            *[f"status_{k}" for k in range(K)], *self.class_fields)
+            *[f"cost_{k}" for k in range(S)], *[f"penalty_{k}" for k in range(S)],
+            *[f"status_{k}" for k in range(S)], *self.class_fields)
 
     def initial_memory(self) -> np.ndarray:
-        empty = PlanMemory.empty(self.num_agents, self.horizon)
+        empty = PlanMemory.empty(self.num_players, self.horizon)
         return self._packer.pack(**empty.as_arrays())
 
+    def plan_memory(self, memory: np.ndarray) -> PlanMemory:
+        """The players' last applied plan held in ``memory`` (``mpc.plan_from_next_tick``)."""
+        return PlanMemory.from_arrays(self._packer.unpack(memory))
+
     def references(self, x: np.ndarray, candidate) -> np.ndarray:
-        """tau (N, T+1, 2) along the candidate's paths from each agent's progress."""
+        """tau (P, T+1, 2) along the candidate's paths from each player's progress (``x``: the
+        players' states)."""
         return candidate_references(x, [p.points for p in candidate.paths], self.scenario.control)
 
     def candidate_class(self, candidate) -> np.ndarray:
-        """The joint class as an (N, N-1) array of codes."""
+        """The joint class as a (P, N-1) array of codes."""
         return np.array([p.codes for p in candidate.paths], dtype=float)
 
+    def realized_class(self, states: np.ndarray, x: np.ndarray, seen) -> np.ndarray:
+        """The class (P, N-1) a plan of the players realizes: per player, the codes of its
+        planned positions then the straight line to its goal, w.r.t. where its planner placed
+        the others (``seen`` (N, N, 2), the plan's; None: where they are now, ``x``)."""
+        N = self.num_agents
+        out = np.zeros((self.num_players, N - 1))
+        for i, n in enumerate(self.roles.players):
+            others = [j for j in range(N) if j != n]
+            points = x[others, :2] if seen is None else np.asarray(seen)[n, others]
+            out[i] = winding_codes(np.vstack([states[i, :, :2], self.goals[i]]), points)
+        return out
+
     def _cache(self, classes, solutions, iterates) -> dict:
-        """This tick's plan per joint class (warm starts for the next tick): the solutions, and
-        with SQP-RTI the last iterates of failed candidates (``cache_failed``)."""
-        N, T, K = self.num_agents, self.horizon, self.K
-        cache = {"cache_age": [0.0], "cache_valid": np.zeros(K), "cache_failed": np.zeros(K),
-                 "cache_class": np.zeros((K, N, N - 1)), "cache_states": np.zeros((K, N, T + 1, 3)),
-                 "cache_commands": np.zeros((K, N, T, 2))}
+        """This tick's plan per slot (warm starts for the next tick): the solutions, and with
+        SQP-RTI the last iterates of failed candidates (``cache_failed``). A slot below K is
+        found again by its class, the free candidate's (K) by its slot."""
+        P, T, S = self.num_players, self.horizon, self.slots
+        cache = {"cache_age": [0.0], "cache_valid": np.zeros(S), "cache_failed": np.zeros(S),
+                 "cache_class": np.zeros((S, P, self.num_agents - 1)),
+                 "cache_states": np.zeros((S, P, T + 1, 3)), "cache_commands": np.zeros((S, P, T, 2))}
         for k, (sol, it) in enumerate(zip(solutions, iterates)):
             if sol is not None or it is not None:
                 cache["cache_valid"][k] = 1.0
                 cache["cache_failed"][k] = float(sol is None)
-                cache["cache_class"][k] = classes[k]
+                if classes[k] is not None:
+                    cache["cache_class"][k] = classes[k]
                 cache["cache_states"][k] = (sol or it).states
                 cache["cache_commands"][k] = (sol or it).commands
         return cache
 
-    def step(self, x: np.ndarray, memory: np.ndarray, plan):
+    def _cached(self, m: dict, slot: int, cls, cache_age: int):
+        """The warm start for ``slot`` (class ``cls``; None: the free candidate, its own
+        slot): (states, commands, ticks since) and the SQP-RTI retry steps, or (None, ())."""
+        for k in np.flatnonzero(m["cache_valid"] > 0.5):
+            if (k == slot) if cls is None else (k < self.K and np.array_equal(m["cache_class"][k], cls)):
+                retry = (self.retry_steps,) if m["cache_failed"][k] > 0.5 else ()
+                return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry
+        return None, ()
+
+    def _watch(self, x: np.ndarray, m: dict, was_free: bool) -> dict:
+        """The deadlock watch: a player short of its goal that moved less than STALL_SPEED
+        this tick has stood still one dt longer; once one has stood ``homotopy.stall_time``
+        under the free candidate, the free candidate stays out for as long again, so a
+        homotopy class breaks the deadlock (the baseline game's own, e.g. in
+        diagrams/symmetric_crossing.yaml)."""
+        dt, stall = self.scenario.control.dt, self.scenario.homotopy.stall_time
+        away = np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+        stalled = np.zeros(len(x))
+        if m["watch_valid"][0] > 0.5:
+            moved = np.hypot(*(x[:, :2] - m["last_positions"]).T)
+            stalled = np.where((moved < STALL_SPEED * dt) & away, m["stalled_for"] + dt, 0.0)
+        blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
+        if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
+            blocked, stalled = stall, np.zeros(len(x))
+        return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
+                "watch_valid": [1.0]}
+
+    def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None):
         s = self.scenario
-        K = self.K
+        K, S = self.K, self.slots
+        obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
+        x = x_all[self.roles.players]
         m = self._packer.unpack(memory)
         previous = PlanMemory.from_arrays(m)
         previous_class = m["previous_class"] if m["has_previous"][0] > 0.5 else None
         candidates = list(plan.top)[:K] if plan is not None else []
-        classes = [self.candidate_class(c) for c in candidates]
-        available = [{tuple(cl[i]) for cl in classes} for i in range(self.num_agents)]
+        # per slot: its paths (points) and class; the free candidate's class is known once solved
+        paths = [tuple(p.points for p in c.paths) for c in candidates] + [None] * (K - len(candidates))
+        classes = [self.candidate_class(c) for c in candidates] + [None] * (S - len(candidates))
+        if self.free:
+            paths.append(self.straight_paths)
+        available = [{tuple(cl[i]) for cl in classes if cl is not None} for i in range(self.num_players)]
         cache_age = int(round(m["cache_age"][0]))
+        seen = getattr(plan, "seen", None)
 
-        costs = np.full(K, np.inf)
-        penalties = np.zeros(K)
-        statuses = np.zeros(K)
-        solutions = [None] * K
-        iterates = [None] * K  # last iterates of failed candidates (SQP-RTI retry)
+        costs = np.full(S, np.inf)
+        penalties = np.zeros(S)
+        statuses = np.zeros(S)
+        solutions = [None] * S
+        iterates = [None] * S  # last iterates of failed candidates (SQP-RTI retry)
+        by_arrival = s.homotopy.selection == "arrival"
+        lam = s.homotopy.lambda_time if by_arrival else s.homotopy.lambda_pen
+        watch = self._watch(x, m, previous_class is not None and m["previous_free"][0] > 0.5)
+        # solved in this order: the free candidate first (its score bounds the others'), then Pi_top
+        order = ([K] if self.free and watch["free_blocked"][0] <= 0 else []) + list(range(len(candidates)))
         tasks = []
-        for k, (cand, cls) in enumerate(zip(candidates, classes)):
-            penalties[k] = switching_penalty(cls, previous_class, available, s.homotopy.lambda_pen)
-            cached, retry = None, ()
-            for slot in np.flatnonzero(m["cache_valid"] > 0.5):
-                if np.array_equal(m["cache_class"][slot], cls):
-                    cached = (m["cache_states"][slot], m["cache_commands"][slot], cache_age + 1)
-                    if m["cache_failed"][slot] > 0.5:
-                        retry = (self.retry_steps,)  # continue the failed iterate
-                    break
-            tasks.append((s.control, x, tuple(p.points for p in cand.paths), cached, retry))
+        for k in order:
+            if classes[k] is not None:
+                penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
+            cached, retry = self._cached(m, k, classes[k], cache_age)
+            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False))
 
-        def cannot_win(k, earlier):
-            """Phi_h >= 0: its penalty alone is at least the best cost of the candidates before it."""
-            best = min((sol.cost + penalties[j] for j, sol in enumerate(earlier)
+        tol = s.simulation.goal_tolerance
+        # a lower bound of every candidate's score before its penalty: Phi_h >= 0, or the
+        # arrival times' bound
+        floor = arrival_lower_bound(x, self.goals, s.control, s.limits, tol) if by_arrival else 0.0
+
+        # switching between the free candidate and Pi_top costs lam once more, whatever the
+        # classes: the two solve different problems, and ties would alternate between them
+        was_free = previous_class is not None and m["previous_free"][0] > 0.5
+        if self.free and previous_class is not None:
+            for k in order:
+                penalties[k] += lam * float((k == K) != was_free)
+
+        def score(k, sol) -> float:
+            """The selection score: Phi_h + lambda (the paper), or the summed arrival times +
+            lambda; the free candidate's penalty from the class its solution realizes."""
+            if classes[k] is None:
+                classes[k] = self.realized_class(sol.states, x_all, seen)
+                penalties[k] += switching_penalty(classes[k], previous_class, available, lam)
+            if by_arrival:
+                return float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol))) + penalties[k]
+            return sol.cost + penalties[k]
+
+        def cannot_win(n, earlier):
+            """Its penalty plus the score's lower bound is at least the best score before it."""
+            best = min((score(order[j], sol) for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
-            return penalties[k] >= best
+            return order[n] != K and penalties[order[n]] + floor >= best
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
+        if not any(r is not None and r.success for r in results):
+            # every candidate failed: those warm-started are solved again from their
+            # references before the tick falls back, as the baseline game does
+            again = [n for n, (r, t) in enumerate(zip(results, tasks)) if r is not None and t[3] is not None]
+            redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:] for n in again],
+                                              solve_candidate)
+            for n, r in zip(again, redo):
+                if r.success or not np.all(np.isfinite(results[n].states)):
+                    results[n] = r
         game_time = time.perf_counter() - start
-        for k, sol in enumerate(results):
+        for k, sol in zip(order, results):
             if sol is None:
                 statuses[k] = SKIPPED
                 continue
             statuses[k] = sol.status
             if sol.success:
                 solutions[k] = sol
-                costs[k] = sol.cost + penalties[k]
+                costs[k] = score(k, sol)
             elif self.retry_steps and np.all(np.isfinite(sol.states)):
                 iterates[k] = sol
         feasible = int(np.isfinite(costs).sum())
@@ -185,23 +319,23 @@ class HomotopyGame:
                 "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,
                 "game_ms": 1e3 * game_time, "num_valid": float(plan.num_valid if plan else 0),
                 "feasible": float(feasible),
-                **{f"cost_{k}": float(costs[k]) for k in range(K)},
-                **{f"penalty_{k}": float(penalties[k]) for k in range(K)},
-                **{f"status_{k}": float(statuses[k]) for k in range(K)}}
+                **{f"cost_{k}": float(costs[k]) for k in range(S)},
+                **{f"penalty_{k}": float(penalties[k]) for k in range(S)},
+                **{f"status_{k}": float(statuses[k]) for k in range(S)}}
 
         if feasible == 0:
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
-                                 s.game.replay_tolerance, s.game_driven())
-            m_new = dict(m, **tick.memory.as_arrays())
+                                 s.game.replay_tolerance, self._driven, obstacles)
+            m_new = dict(m, **tick.memory.as_arrays(), **watch)
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's
                 m_new.update(self._cache(classes, solutions, iterates))
             else:
                 m_new["cache_age"] = [cache_age + 1]
-            diag.update(status=float(statuses[0]) if candidates else 0.0, solved=0.0,
+            diag.update(status=float(statuses[order[0]]) if order else 0.0, solved=0.0,
                         failures=1.0, class_switches=0.0, selected=-1.0,
                         **dict.fromkeys(self.class_fields, np.nan))
-            return tick.command, self._packer.pack(**m_new), diag
+            return self.roles.full_command(tick.command), self._packer.pack(**m_new), diag
 
         best = int(np.argmin(costs))
         tick = success_tick(solutions[best])
@@ -210,8 +344,9 @@ class HomotopyGame:
             sum(tuple(a) != tuple(b) for a, b in zip(selected, previous_class)))
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
+            previous_free=[float(best == K)], **watch,
             **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best),
                     **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))
-        return tick.command, memory, diag
+        return self.roles.full_command(tick.command), memory, diag

@@ -21,7 +21,15 @@ import numpy as np
 from ..config import LimitsConfig
 from ..dynamics import rollout
 from ..metrics import pair_distances
+
 from .ocp import OcpSolution
+
+
+def obstacle_margin(scenario) -> np.ndarray:
+    """(T,) distance every player keeps from a predicted agent at k = 1..T: game.min_distance
+    plus prediction.margin_growth per second ahead (the prediction grows less certain)."""
+    c = scenario.control
+    return scenario.game.min_distance + scenario.prediction.margin_growth * c.dt * np.arange(1, c.horizon + 1)
 
 
 class Packer:
@@ -76,6 +84,17 @@ class PlanMemory:
         return PlanMemory(bool(a["valid"][0] > 0.5), int(round(a["age"][0])), a["states"], a["commands"])
 
 
+def plan_from_next_tick(memory: PlanMemory) -> Optional[np.ndarray]:
+    """Positions (N, T+1, 2) the remembered plan gives from the next tick on (step k at k dt
+    after it; its last step repeated), what the others' plans predict for the planner
+    (``prediction.plan_then_goal``); None without a plan."""
+    T = memory.states.shape[1] - 1
+    start = memory.age + 1
+    if not memory.valid or start > T:
+        return None
+    return memory.states[:, np.minimum(np.arange(start, start + T + 1), T), :2]
+
+
 def shifted_guess(states: np.ndarray, commands: np.ndarray, x_init: np.ndarray, steps: int, dt: float):
     """Warm start: controls shifted by ``steps`` (last one repeated), rolled out from x_init."""
     T = commands.shape[1]
@@ -101,30 +120,43 @@ class TickResult:
 
 
 def replay_is_safe(x_init: np.ndarray, commands: np.ndarray, dt: float, separation: float,
-                   tolerance: float) -> bool:
+                   tolerance: float, obstacles: Optional[np.ndarray] = None) -> bool:
     """Would ``commands`` (N, k, 2), replayed from the current states, keep every pair of robots
-    at least ``separation`` apart (a pair already closer: no closer than now), to ``tolerance``?
+    at least ``separation`` apart (a pair already closer: no closer than now), to ``tolerance``,
+    and as far from every predicted agent (``obstacles`` (O, >= k+1, 2), from now)?
     An accepted plan can fail this: SQP-RTI's check is on its linearized states, and on
     hardware, or with an agent that does not follow the game, the states drift from the plan."""
-    if commands.shape[0] < 2 or commands.shape[1] == 0:
+    if commands.shape[1] == 0:
         return True
-    d = pair_distances(rollout(x_init, commands, dt).swapaxes(0, 1))   # (k+1, pairs)
-    return bool(np.all(d[1:] >= np.minimum(separation, d[0]) - tolerance))
+    states = rollout(x_init, commands, dt)                               # (N, k+1, 3)
+    if commands.shape[0] >= 2:
+        d = pair_distances(states.swapaxes(0, 1))                        # (k+1, pairs)
+        if not np.all(d[1:] >= np.minimum(separation, d[0]) - tolerance):
+            return False
+    if obstacles is not None and len(obstacles):
+        k = states.shape[1]
+        d = np.linalg.norm(states[:, None, :, :2] - obstacles[None, :, :k], axis=-1)  # (N, O, k+1)
+        if not np.all(d[..., 1:] >= np.minimum(separation, d[..., :1]) - tolerance):
+            return False
+    return True
 
 
 def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution],
                   x_init: np.ndarray, dt: float, separation: float, tolerance: float,
-                  driven: Optional[Sequence[bool]] = None) -> TickResult:
+                  driven: Optional[Sequence[bool]] = None,
+                  obstacles: Optional[np.ndarray] = None) -> TickResult:
     """No usable solution this tick: the previous plan's control for now, if the rest of the
-    plan is safe to replay from ``x_init`` (``replay_is_safe``, over the pairs of agents the
-    game drives: ``driven``, default all), else brake. An agent the game does not drive (a
-    scripted one) is left out: its part of the plan is only a prediction, and braking for it
-    would leave the others standing in its way."""
+    plan is safe to replay from ``x_init`` (``replay_is_safe``, over the pairs of players the
+    game drives: ``driven``, default all, and against the predicted agents ``obstacles``),
+    else brake. A player the game does not drive (a scripted one in ``player`` mode) is left
+    out: its part of the plan is only a guess, and braking for it would leave the others
+    standing in its way."""
     N, T = memory.commands.shape[:2]
     age = memory.age + 1
     mine = np.ones(N, bool) if driven is None else np.asarray(driven, bool)
     if (memory.valid and age < T
-            and replay_is_safe(x_init[mine], memory.commands[mine, age:], dt, separation, tolerance)):
+            and replay_is_safe(x_init[mine], memory.commands[mine, age:], dt, separation, tolerance,
+                               obstacles)):
         command = np.clip(memory.commands[:, age],
                           [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
         return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
@@ -137,18 +169,38 @@ def success_tick(solution: OcpSolution) -> TickResult:
     return TickResult(solution.commands[:, 0].copy(), memory, solution, True, "")
 
 
+def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
+                         warm: Optional[tuple], steps: tuple = (),
+                         obstacles: Optional[np.ndarray] = None, retry: bool = True) -> OcpSolution:
+    """``ocp.solve`` from the warm start (None: from the references); a failed warm-started
+    solve is retried once from the references (the shifted plan can lead the solver astray).
+    Every game handles failures this way. ``steps`` ((max_steps,), SQP-RTI) applies to the
+    warm-started solve only; ``obstacles``: the predicted agents' positions; ``retry`` False:
+    no retry (the homotopy game retries its candidates itself, when all failed). If both fail,
+    the warm-started iterate is kept (SQP-RTI continues from it at the next tick); the solve
+    times add up."""
+    kw = {} if obstacles is None else {"obstacles": obstacles}
+    if warm is None:
+        return ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references), **kw)
+    solution = ocp.solve(x_init, references, *warm, *steps, **kw)
+    if solution.success or not retry:
+        return solution
+    retry = ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references), **kw)
+    kept = retry if retry.success else solution
+    return dc.replace(kept, solve_time=retry.solve_time + solution.solve_time)
+
+
 def receding_horizon_tick(x_init: np.ndarray, memory: PlanMemory, limits: LimitsConfig,
                           dt: float, solve: Callable[[np.ndarray, Optional[tuple]], OcpSolution],
                           separation: float, tolerance: float,
-                          driven: Optional[Sequence[bool]] = None) -> TickResult:
-    """One MPC tick around ``solve(x_init, warm_start_or_None)`` (None: start from references)."""
+                          driven: Optional[Sequence[bool]] = None,
+                          obstacles: Optional[np.ndarray] = None) -> TickResult:
+    """One MPC tick around ``solve(x_init, warm_start_or_None)`` (None: start from references;
+    ``solve`` retries, ``solve_warm_then_cold``)."""
     warm = (shifted_guess(memory.states, memory.commands, x_init, memory.age + 1, dt)
             if memory.valid else None)
     solution = solve(x_init, warm)
-    if not solution.success and warm is not None:
-        # The shifted plan can lead the solver astray; retry once from the references.
-        retry = solve(x_init, None)
-        solution = dc.replace(retry, solve_time=retry.solve_time + solution.solve_time)
     if solution.success:
         return success_tick(solution)
-    return fallback_tick(memory, limits, solution, x_init, dt, separation, tolerance, driven)
+    return fallback_tick(memory, limits, solution, x_init, dt, separation, tolerance, driven,
+                         obstacles)

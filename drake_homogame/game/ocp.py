@@ -183,6 +183,40 @@ def _homotopy_callback(horizon: int, tau_i: np.ndarray, margin: np.ndarray, eps:
     return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
 
 
+def _obstacle_pattern(horizon: int):
+    """Sparsity of a per-k constraint of one agent against data, over z = [p_1..p_T]."""
+    k = np.repeat(np.arange(horizon), 2)
+    return k, 2 * k + np.tile([0, 1], horizon)
+
+
+def _obstacle_callback(horizon: int, kind: str, obstacle: np.ndarray, tau_i: np.ndarray,
+                       margin: np.ndarray, eps: float):
+    """Agent i against a predicted agent's positions ``obstacle`` (T, 2), data read at each
+    call (updated in place): ``"distance"`` ||p_k - o_k||^2, or ``"homotopy"`` g_h^{io}_k
+    (i's references ``tau_i``, margin ``margin``)."""
+    T = horizon
+    rows, cols = _obstacle_pattern(T)
+
+    def value_and_jacobian(z):
+        p = z.reshape(T, 2)
+        if kind == "distance":
+            g, dgi, _ = distance_constraint_values(p, obstacle)
+        else:
+            g, dgi, _ = homotopy_constraint_values(p, obstacle, tau_i, margin, eps)
+        return g, dgi.reshape(-1)
+
+    return _numpy_constraint(value_and_jacobian, T, 2 * T, rows, cols), rows, cols
+
+
+def obstacle_margins(x_init: np.ndarray, obstacles: np.ndarray, margin: np.ndarray,
+                     ramp: np.ndarray) -> np.ndarray:
+    """(N, O, T) distance each agent keeps from each predicted agent at k = 1..T: ``margin``
+    (T,), or, for an agent already closer, ramping back from the current distance
+    (as ``coupling_margins``)."""
+    d0 = np.linalg.norm(x_init[:, None, :2] - obstacles[None, :, 0], axis=-1)        # (N, O)
+    return np.minimum(margin[None, None, :], np.maximum(d0 - 0.02, 0.0)[..., None] + ramp)
+
+
 def agent_cost(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
                weights: WeightsConfig) -> float:
     """J^i of eq. individual_ocp: tracking of tau_0..tau_T, control effort, terminal cost."""
@@ -235,7 +269,8 @@ class PotentialGameOcp:
 
     def __init__(self, num_agents: int, control: ControlConfig, limits: LimitsConfig,
                  weights: WeightsConfig, game: GameConfig, coupling: str = "distance",
-                 beta_r: float = 1.0, epsilon: float = 1e-6):
+                 beta_r: float = 1.0, epsilon: float = 1e-6, obstacles: int = 0,
+                 obstacle_margin: np.ndarray | None = None):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: unknown {coupling!r} (choose from {COUPLINGS})")
         self.num_agents = N = num_agents
@@ -292,6 +327,27 @@ class PotentialGameOcp:
                 self._pair_bindings.append(b)
         self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
 
+        # Predicted agents (not players): their positions at k = 1..T are data, updated in
+        # place each solve; every agent keeps the distance margin from them (growing along
+        # the horizon), and with g_h also its homotopy constraint against them.
+        self.num_obstacles = O = obstacles
+        self._obstacles = np.zeros((O, T, 2))
+        self._obstacle_margin = (np.full(T, game.min_distance) if obstacle_margin is None
+                                 else np.asarray(obstacle_margin, float))
+        self._obstacle_h_margin = np.full((N, O, T), float(beta_r))
+        self._obstacle_bindings = []  # (i, o, kind, binding)
+        kinds = ("distance", "homotopy") if coupling == "homotopy" else ("distance",)
+        for i in range(N):
+            for o in range(O):
+                for kind in kinds:
+                    fn, rows, cols = _obstacle_callback(T, kind, self._obstacles[o], self._tau[i],
+                                                        self._obstacle_h_margin[i, o], epsilon)
+                    lb, ub = ((self._obstacle_margin ** 2, np.full(T, np.inf)) if kind == "distance"
+                              else (np.full(T, -np.inf), np.zeros(T)))
+                    b = prog.AddConstraint(fn, lb, ub, self.X[i][1:, :2].reshape(-1), f"{kind}_{i}_obstacle{o}")
+                    b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
+                    self._obstacle_bindings.append((i, o, kind, b))
+
         # Index of every variable in the program's decision vector, for fast warm starts.
         self._x_index = np.array([prog.FindDecisionVariableIndices(self.X[i].reshape(-1))
                                   for i in range(N)]).reshape(N, T + 1, 3)
@@ -316,6 +372,18 @@ class PotentialGameOcp:
         if not self.solver.available():
             raise RuntimeError(f"game.solver: {game.solver!r} is not available in this pydrake build")
 
+    def _set_obstacles(self, x_init: np.ndarray, obstacles) -> None:
+        """The predicted agents' positions (O, T+1, 2) and the margins kept from them."""
+        if not self.num_obstacles:
+            return
+        obstacles = np.asarray(obstacles, float)
+        self._obstacles[:] = obstacles[:, 1:]
+        margins = obstacle_margins(x_init, obstacles, self._obstacle_margin, self._ramp)
+        self._obstacle_h_margin[:] = np.minimum(self._full_margin, margins) if self.coupling == "homotopy" else 0.0
+        for i, o, kind, b in self._obstacle_bindings:
+            if kind == "distance":
+                b.evaluator().set_bounds(margins[i, o] ** 2, np.full(self.horizon, np.inf))
+
     def _set_references(self, x_init: np.ndarray, references: np.ndarray) -> None:
         T, w = self.horizon, self.weights
         wk = np.tile([w.w_x, w.w_y], (T + 1, 1))
@@ -335,9 +403,12 @@ class PotentialGameOcp:
                 self._margins[n][:] = margin
 
     def solve(self, x_init: np.ndarray, references: np.ndarray,
-              initial_states: np.ndarray, initial_commands: np.ndarray) -> OcpSolution:
-        """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2)."""
+              initial_states: np.ndarray, initial_commands: np.ndarray,
+              obstacles: np.ndarray | None = None) -> OcpSolution:
+        """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2), away from the
+        predicted agents' positions ``obstacles`` (O, T+1, 2)."""
         self._set_references(np.asarray(x_init, float), np.asarray(references, float))
+        self._set_obstacles(np.asarray(x_init, float), obstacles)
         guess = np.zeros(self.prog.num_vars())
         guess[self._x_index] = initial_states
         guess[self._u_index] = initial_commands

@@ -52,7 +52,7 @@ from scipy import sparse
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
 from ..dynamics import unicycle_step_with_jacobians
 from .ocp import (COUPLINGS, OcpSolution, coupling_margins, distance_constraint_values,
-                  guess_from_references, homotopy_constraint_values, potential)
+                  guess_from_references, homotopy_constraint_values, obstacle_margins, potential)
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
 
@@ -62,7 +62,8 @@ class SqpRtiOcp:
 
     def __init__(self, num_agents: int, control: ControlConfig, limits: LimitsConfig,
                  weights: WeightsConfig, game: GameConfig, coupling: str = "distance",
-                 beta_r: float = 1.0, epsilon: float = 1e-6):
+                 beta_r: float = 1.0, epsilon: float = 1e-6, obstacles: int = 0,
+                 obstacle_margin: np.ndarray | None = None):
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: unknown {coupling!r} (choose from {COUPLINGS})")
         N = self.num_agents = num_agents
@@ -77,9 +78,19 @@ class SqpRtiOcp:
         P_ = len(self.pairs)
         self._pair_i = np.array([i for i, _ in self.pairs], int)
         self._pair_j = np.array([j for _, j in self.pairs], int)
+        # rows against predicted agents (data): (agent, obstacle, kind) groups of T rows
+        self.num_obstacles = obstacles
+        kinds = ("distance", "homotopy") if coupling == "homotopy" else ("distance",)
+        self.obstacle_rows = [(i, o, kind) for i in range(N) for o in range(obstacles) for kind in kinds]
+        Q_ = len(self.obstacle_rows)
+        self._obs_i = np.array([i for i, _, _ in self.obstacle_rows], int)
+        self._obs_o = np.array([o for _, o, _ in self.obstacle_rows], int)
+        self._obs_distance = np.array([k == "distance" for _, _, k in self.obstacle_rows], bool)
+        self._obstacle_margin = (np.full(T, game.min_distance) if obstacle_margin is None
+                                 else np.asarray(obstacle_margin, float))
         nxu = 3 * (T + 1) + 2 * T
         self.nx = N * nxu
-        self.nz = self.nx + P_ * T
+        self.nz = self.nx + (P_ + Q_) * T
         self._x_base = [i * nxu for i in range(N)]
         self._u_base = [i * nxu + 3 * (T + 1) for i in range(N)]
 
@@ -138,9 +149,17 @@ class SqpRtiOcp:
                 rows.append(r); cols.append(self.nx + n * T + (k - 1))
                 r += 1
         self._pair_end = len(rows)
+        # against predicted agents, k = 1..T, with slack: entries p_i, slack
+        for n, (i, _, _) in enumerate(self.obstacle_rows):
+            for k in range(1, T + 1):
+                for c in range(2):
+                    rows.append(r); cols.append(self._x_base[i] + 3 * k + c)
+                rows.append(r); cols.append(self.nx + (P_ + n) * T + (k - 1))
+                r += 1
+        self._obs_end = len(rows)
         # slack >= 0
         self._rows["slack"] = r
-        for s in range(P_ * T):
+        for s in range((P_ + Q_) * T):
             rows.append(r); cols.append(self.nx + s); r += 1
         self.m = r
         self._coo_rows, self._coo_cols = np.array(rows), np.array(cols)
@@ -290,27 +309,59 @@ class SqpRtiOcp:
         g, dgi, dgj = homotopy_constraint_values(pi, pj, references[self._pair_i, 1:], margins, self.epsilon)
         return g, dgi, dgj, np.zeros_like(g)
 
-    def violation(self, X: np.ndarray, references: np.ndarray, margins) -> float:
+    def obstacle_values(self, X: np.ndarray, references: np.ndarray, obstacles: np.ndarray,
+                        margins: np.ndarray):
+        """The rows against predicted agents (Q groups, T): values c, Jacobians wrt p_i
+        (Q, T, 2) and bounds: distance c = |p_i - o|^2 >= margin^2, homotopy c = g_h^{io} <= 0.
+        ``obstacles`` (O, T+1, 2), ``margins`` (N, O, T) (``ocp.obstacle_margins``)."""
+        pi, po = X[self._obs_i, 1:, :2], obstacles[self._obs_o, 1:]
+        m = margins[self._obs_i, self._obs_o]
+        c, ji, _ = distance_constraint_values(pi, po)
+        bound = m ** 2
+        if not self._obs_distance.all():
+            h = ~self._obs_distance
+            g, dgi, _ = homotopy_constraint_values(pi[h], po[h], references[self._obs_i[h], 1:],
+                                                   np.minimum(self.beta_r, m[h]), self.epsilon)
+            c, ji, bound = c.copy(), ji.copy(), bound.copy()
+            c[h], ji[h], bound[h] = g, dgi, 0.0
+        return c, ji, bound
+
+    def violation(self, X: np.ndarray, references: np.ndarray, margins, obstacles=None,
+                  obstacle_margins=None) -> float:
         """Largest violation of the nonlinear coupling constraints."""
-        return self._worst_violation(self.coupling_values(X, references, np.asarray(margins, float)))
+        values = self.coupling_values(X, references, np.asarray(margins, float))
+        obs = (self.obstacle_values(X, references, obstacles, obstacle_margins)
+               if self.obstacle_rows else None)
+        return self._worst_violation((values, obs))
 
     def _worst_violation(self, values: tuple) -> float:
-        c, _, _, bound = values
+        (c, _, _, bound), obs = values
         v = (bound - c) if self.coupling == "distance" else (c - bound)
-        return float(np.max(v, initial=0.0))
+        worst = float(np.max(v, initial=0.0))
+        if obs is not None:
+            co, _, bo = obs
+            vo = np.where(self._obs_distance[:, None], bo - co, co - bo)
+            worst = max(worst, float(np.max(vo, initial=0.0)))
+        return worst
 
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
-              initial_commands: np.ndarray, max_steps: int | None = None) -> OcpSolution:
-        """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess.
-        The solution holds the last iterate even when the candidate fails (``success``
-        False): the homotopy game continues from it at the next tick."""
+              initial_commands: np.ndarray, max_steps: int | None = None,
+              obstacles: np.ndarray | None = None) -> OcpSolution:
+        """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess,
+        away from the predicted agents' positions ``obstacles`` (O, T+1, 2). The solution
+        holds the last iterate even when the candidate fails (``success`` False): the homotopy
+        game continues from it at the next tick."""
         start = time.perf_counter()
         x_init = np.asarray(x_init, float)
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
         margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._ramp))
+        self._obs = None
+        if self.obstacle_rows:
+            self._obs = np.asarray(obstacles, float)
+            self._obs_margins = obstacle_margins(x_init, self._obs, self._obstacle_margin, self._ramp)
         violation = np.inf
         steps = max(1, self.game.rti_iterations if max_steps is None else max_steps)
         values = None  # the coupling values at Xb, when the check after a step computed them
@@ -322,7 +373,7 @@ class SqpRtiOcp:
                 break
             self.last_slack = slack  # the L1 slacks of the last QP (for diagnostics and tests)
             if self.game.rti_early_exit or step == steps - 1:  # else only the last is checked
-                values = self.coupling_values(Xb, references, margins)  # the next step's too
+                values = self._values(Xb, references, margins)  # the next step's too
                 previous, violation = violation, self._worst_violation(values)
                 if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
                     break  # the nonlinear check passes: no further step this tick
@@ -335,8 +386,14 @@ class SqpRtiOcp:
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
         return OcpSolution(ok, 0 if ok else -2, float(cost), Xb, Ub, elapsed, self.solver_name)
 
+    def _values(self, X, references, margins):
+        """(coupling_values, obstacle_values or None) at X for this solve."""
+        obs = (self.obstacle_values(X, references, self._obs, self._obs_margins)
+               if self.obstacle_rows else None)
+        return self.coupling_values(X, references, margins), obs
+
     def _step(self, x_init, references, Xb, Ub, margins, values=None):
-        """One QP step around (Xb, Ub); ``values``: ``coupling_values`` at Xb, if known."""
+        """One QP step around (Xb, Ub); ``values``: ``_values`` at Xb, if known."""
         N, T = self.num_agents, self.horizon
         vals = self._vals
         l, u = self._l, self._u
@@ -356,28 +413,43 @@ class SqpRtiOcp:
         # coupling, every pair at once (rows pair-major, then k; entries p_i, p_j, slack)
         rp, rs = self._rows["pair"], self._rows["slack"]
         if values is None:
-            values = self.coupling_values(Xb, references, margins)
-        c, ji, jj, bound = values
+            values = self._values(Xb, references, margins)
+        (c, ji, jj, bound), obs = values
+        screen = self.game.rti_screen_distance
         # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
         if self.coupling == "distance":
-            keep = np.sqrt(c) - np.sqrt(bound) < self.game.rti_screen_distance
+            keep = np.sqrt(c) - np.sqrt(bound) < screen
         else:
-            keep = bound - c < self.game.rti_screen_distance
+            keep = bound - c < screen
         P_ = len(self.pairs)
         ent = np.empty((P_, T, 5))
         ent[..., 0:2], ent[..., 2:4], ent[..., 4] = ji, jj, self._slack_sign
         vals[self._pair_start:self._pair_end] = ent.reshape(-1)
         lin = (c - np.einsum("pkc,pkc->pk", ji, Xb[self._pair_i, 1:, :2])
                - np.einsum("pkc,pkc->pk", jj, Xb[self._pair_j, 1:, :2]))
+        ro = rp + P_ * T  # the rows against predicted agents follow the pairs'
         if self.coupling == "distance":
-            l[rp:rs], u[rp:rs] = (bound - lin).reshape(-1), np.inf
+            l[rp:ro], u[rp:ro] = (bound - lin).reshape(-1), np.inf
         else:
-            l[rp:rs], u[rp:rs] = -np.inf, (bound - lin).reshape(-1)
+            l[rp:ro], u[rp:ro] = -np.inf, (bound - lin).reshape(-1)
+        keep = keep.reshape(-1)
+        if obs is not None:
+            co, jo, bo = obs
+            dist = self._obs_distance[:, None]
+            keep_o = np.where(dist, np.sqrt(np.maximum(co, 0.0)) - np.sqrt(np.maximum(bo, 0.0)) < screen,
+                              bo - co < screen)
+            ento = np.empty((len(co), T, 3))
+            ento[..., 0:2], ento[..., 2] = jo, np.where(dist, 1.0, -1.0)
+            vals[self._pair_end:self._obs_end] = ento.reshape(-1)
+            rhs = (bo - co + np.einsum("qkc,qkc->qk", jo, Xb[self._obs_i, 1:, :2])).reshape(-1)
+            d = np.repeat(self._obs_distance, T)
+            l[ro:rs], u[ro:rs] = np.where(d, rhs, -np.inf), np.where(d, np.inf, rhs)
+            keep = np.concatenate([keep, keep_o.reshape(-1)])
         # references in the cost
         q = self._q.copy()
         q[self._position_index] = -2.0 * self._wk * references
         self.last_rows = (int(keep.sum()), keep.size)  # coupling rows in the QP / in all
-        status, z = self._solve_qp(q, self._pack(Xb, Ub), keep.reshape(-1))
+        status, z = self._solve_qp(q, self._pack(Xb, Ub), keep)
         if z is None:
             return status, Xb, Ub, None
         X, U = self._unpack(z)

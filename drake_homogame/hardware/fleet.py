@@ -32,7 +32,7 @@ import numpy as np
 
 from ..config import Scenario
 from .messages import pose_from_transform, twist_message
-from .safety import CommandFilter, Fault, blocks_forward_motion, pose_fault
+from .safety import Fault, RobotSafetyFilter, pose_fault
 
 STATUS_FIELDS = ("pose_age", "link_up", "healthy", "fault")  # the interface's status output
 SHUTDOWN_ZEROS = 3           # zero commands sent at shutdown, SHUTDOWN_SPACING s apart
@@ -48,7 +48,7 @@ class _Agent:
     name: str
     vicon_topic: str
     cmd_vel_topic: str
-    filter: Optional[CommandFilter]
+    filter: Optional[RobotSafetyFilter]
     pose: Optional[np.ndarray] = None
     received: float = -np.inf      # time.monotonic() of the newest pose
     poses: int = 0
@@ -70,13 +70,14 @@ class JackalFleet:
             raise ValueError("scenario has no plant section")
         self.plant = plant = scenario.plant
         self.dt = scenario.control.dt
-        self.safety = plant.safety
+        self.safety = scenario.safety_settings()
         limits = plant.limits or scenario.limits
         entries = {a.name: a for a in plant.agents}
         self.agents = {}
         for agent in scenario.agents:  # scenario order
             e = entries[agent.name]
-            flt = CommandFilter(limits, plant.safety, self.dt) if e.cmd_vel_topic else None
+            flt = (RobotSafetyFilter(limits, self.safety, self.dt, 2 * scenario.simulation.robot_radius)
+                   if e.cmd_vel_topic else None)
             self.agents[agent.name] = _Agent(agent.name, e.vicon_topic, e.cmd_vel_topic, flt)
         self.log = log
         self._lock = threading.RLock()
@@ -199,7 +200,7 @@ class JackalFleet:
         self._last_tick = time.monotonic()
 
     def send_command(self, name: str, command) -> Optional[np.ndarray]:
-        """Filter (``CommandFilter``, then the proximity stop ``blocks_forward_motion``) and
+        """Filter (``safety.RobotSafetyFilter``: clamp, rate limit, the proximity stop) and
         publish robot ``name``'s command; zero while a fault is latched or the fleet is not
         running. Returns what was sent (None: observed agent or link down)."""
         self.tick()
@@ -208,11 +209,9 @@ class JackalFleet:
             if a.filter is None:
                 return None
             if self.running and self.fault == Fault.NONE:
-                u = a.filter(command)
                 others = [b.pose for b in self.agents.values() if b is not a and b.pose is not None]
-                if u[0] != 0.0 and blocks_forward_motion(a.pose, np.array(others).reshape(-1, 3),
-                                                         self.safety.stop_distance):
-                    u[0] = a.filter.previous[0] = 0.0  # proximity stop: no rate limit on it
+                u = a.filter(command, a.pose, np.array(others).reshape(-1, 3))
+                if a.filter.last_stop:
                     self.counters["proximity_stops"] += 1
             else:
                 a.filter.stop()

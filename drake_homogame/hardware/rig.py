@@ -45,6 +45,7 @@ class RigBody:
     command: np.ndarray = dc.field(default_factory=lambda: np.zeros(2))
     command_time: float = -np.inf
     waypoint: int = 0
+    arrived: float = -1.0          # s after the first command when it reached its waypoint
     silent: bool = False
     injected: Optional[np.ndarray] = None
 
@@ -231,8 +232,9 @@ class FakeJackalLab:
                         fresh = now - b.command_time <= self.command_timeout
                         u = np.clip(b.command, lo, hi) if fresh else np.zeros(2)
                     elif b.script is not None and self.first_command is not None:
-                        u, b.waypoint = scripted_command(b.pose, np.asarray(b.script.waypoints, float),
-                                                         b.waypoint, b.script.speed, self.script_limits)
+                        u, b.waypoint, b.arrived = scripted_command(
+                            b.pose, b.script, self.script_limits, b.waypoint, b.arrived,
+                            now - self.first_command)
                     else:
                         u = np.zeros(2)
                     b.pose = unicycle_step(b.pose, u, h)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from ..config import LimitsConfig, SafetyConfig
+from ..dynamics import rollout
 
 
 class Fault(enum.IntEnum):
@@ -82,3 +83,54 @@ def blocks_forward_motion(pose: np.ndarray, others: np.ndarray, stop_distance: f
     ahead = delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0
     near = np.hypot(delta[:, 0], delta[:, 1]) < stop_distance
     return bool(np.any(ahead & near))
+
+
+def drives_into_predicted(pose: np.ndarray, command: np.ndarray, others: np.ndarray,
+                          velocities: np.ndarray, dt: float, check_time: float,
+                          min_distance: float) -> bool:
+    """True when ``command`` held for ``check_time`` brings the robot closer than
+    ``min_distance`` to one of ``others`` (positions (M, 2) moving at ``velocities`` (M, 2):
+    agents we don't command, predicted at constant velocity) and closer than standing still
+    would: the motion, not the other agent, closes the gap."""
+    if len(others) == 0:
+        return False
+    steps = max(1, int(round(check_time / dt)))
+    moving = rollout(np.asarray(pose, float), np.tile(np.asarray(command, float), (steps, 1)), dt)[:, :2]
+    t = dt * np.arange(steps + 1)
+    predicted = np.asarray(others, float)[:, None, :2] + np.asarray(velocities, float)[:, None] * t[None, :, None]
+    d_move = np.linalg.norm(moving[None] - predicted, axis=-1).min(axis=1)
+    d_stay = np.linalg.norm(np.asarray(pose, float)[None, None, :2] - predicted, axis=-1).min(axis=1)
+    return bool(np.any((d_move < min_distance) & (d_move < d_stay - 1e-6)))
+
+
+class RobotSafetyFilter:
+    """One robot's full command filter, the same in simulation and on hardware: the
+    ``CommandFilter`` (finite, clamped, rate-limited), then v = 0 (it may still turn; no rate
+    limit on it) when another agent is ahead closer than ``stop_distance``
+    (``blocks_forward_motion``) or when the command would drive into an agent we don't
+    command, predicted at its estimated velocity (``drives_into_predicted``). ``last_stop``:
+    "", "proximity" or "predicted"."""
+
+    def __init__(self, limits: LimitsConfig, safety: SafetyConfig, dt: float, collision_distance: float):
+        self.filter = CommandFilter(limits, safety, dt)
+        self.safety, self.dt = safety, dt
+        self.min_distance = collision_distance + safety.check_margin
+        self.last_stop = ""
+
+    def __call__(self, command, pose: np.ndarray, others: np.ndarray,
+                 predicted: tuple | None = None) -> np.ndarray:
+        """``others`` (M, >= 2): every other agent's pose; ``predicted``: (positions, velocities)
+        of the agents we don't command, or None (no such check)."""
+        u = self.filter(command)
+        self.last_stop = ""
+        if u[0] != 0.0 and blocks_forward_motion(pose, others, self.safety.stop_distance):
+            self.last_stop = "proximity"
+        elif u[0] != 0.0 and predicted is not None and drives_into_predicted(
+                pose, u, predicted[0], predicted[1], self.dt, self.safety.check_time, self.min_distance):
+            self.last_stop = "predicted"
+        if self.last_stop:
+            u[0] = self.filter.previous[0] = 0.0
+        return u
+
+    def stop(self) -> None:
+        self.filter.stop()

@@ -1,6 +1,7 @@
 """The homotopy planner (paper Algorithm 1): per agent, one path per H-signature class.
 
-For agent i, the other agents are static disks of radius r at their current positions.
+For agent i, the other agents are static disks of radius r: at their current positions (the
+paper), or where i will meet them (``planner.others: predicted``; ``plan_all``'s ``seen``).
 
 * Step 4: nodes V^i = {start, goal}.
 * Step 5: for every other agent j, candidate nodes Q_{ij,L/R} = p_j +/- delta d_ij^perp, with
@@ -351,11 +352,15 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
 
 
 def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,
-             step: float, pool=None) -> list[list[HomotopyPath]]:
-    """Pi_valid^i for every agent (Algorithm 1); the joint set is their Cartesian product.
-    The agents are independent: ``pool`` (``game.parallel.CandidateSolver``) spreads them
-    over its worker processes."""
-    args = [(i, positions, goals[i], params, step) for i in range(len(positions))]
+             step: float, pool=None, seen: np.ndarray | None = None,
+             agents=None) -> list[list[HomotopyPath]]:
+    """Pi_valid^i for every agent of ``agents`` (default all; Algorithm 1); the joint set is
+    their Cartesian product. ``seen`` (N, N, 2): where agent i places every other agent (row
+    i; ``planner.others``), default where they are now (the paper's snapshot). The agents are
+    independent: ``pool`` (``game.parallel.CandidateSolver``) spreads them over its worker
+    processes."""
+    agents = range(len(positions)) if agents is None else agents
+    args = [(int(i), positions if seen is None else seen[i], goals[i], params, step) for i in agents]
     if pool is not None and pool.live_workers:
         return pool.map(plan_agent, args)
     return [plan_agent(*a) for a in args]

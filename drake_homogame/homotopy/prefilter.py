@@ -97,11 +97,15 @@ class ScoringTables:
     masks: dict             # (i, j), i < j: (M_i, M_j, W) uint64 proximity bits
     resampled: list         # per agent: (M_i, P, 2)
     times: np.ndarray
+    fixed_masks: dict = dc.field(default_factory=dict)  # (i, f): (M_i, W) bits near predicted agent f
+    num_fixed: int = 0
 
 
 def scoring_tables(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
-                   dt: float) -> ScoringTables:
-    """Steps 5-8 for every path and pair of paths (not per combination)."""
+                   dt: float, fixed: np.ndarray | None = None) -> ScoringTables:
+    """Steps 5-8 for every path and pair of paths (not per combination). ``fixed`` (F, M, 2):
+    predicted agents' positions every dt (not planned for: one trajectory each); they count in
+    the proximity graph like any agent."""
     P = params.resample_points
     horizon = max((len(p.points) - 1) * dt for paths in per_agent for p in paths)
     times = np.linspace(0.0, horizon, P)
@@ -117,20 +121,35 @@ def scoring_tables(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilte
     for i, j in combinations(range(len(per_agent)), 2):
         d = np.linalg.norm(resampled[i][:, None] - resampled[j][None], axis=-1)  # (Mi, Mj, P)
         masks[(i, j)] = _pack_bits(d < params.proximity_threshold)
+    fixed_masks = {}
+    fixed = np.zeros((0, 1, 2)) if fixed is None else np.asarray(fixed, float)
+    for f, trajectory in enumerate(fixed):
+        at = resample_by_time(trajectory, times, dt)                       # (P, 2)
+        for i, R in enumerate(resampled):
+            fixed_masks[(i, f)] = _pack_bits(np.linalg.norm(R - at[None], axis=-1) < params.proximity_threshold)
     return ScoringTables(tuple(len(p) for p in per_agent), base, length, smooth, masks,
-                         resampled, times)
+                         resampled, times, fixed_masks, len(fixed))
+
+
+def _words(tables: ScoringTables) -> int:
+    """uint64 words per proximity mask."""
+    return (len(tables.times) + 63) // 64
 
 
 def _score_chunk(tables: ScoringTables, params: PrefilterConfig, flat: np.ndarray):
     choice = np.unravel_index(flat, tables.counts)
     N = len(tables.counts)
     base = sum(tables.base[i][choice[i]] for i in range(N))
-    W = next(iter(tables.masks.values())).shape[-1] if tables.masks else 1
-    acc = np.zeros((N, len(flat), W), dtype=np.uint64)
+    W = _words(tables)
+    acc = np.zeros((N + tables.num_fixed, len(flat), W), dtype=np.uint64)
     for (i, j), m in tables.masks.items():
         bits = m[choice[i], choice[j]]
         acc[i] |= bits
         acc[j] |= bits
+    for (i, f), m in tables.fixed_masks.items():
+        bits = m[choice[i]]
+        acc[i] |= bits
+        acc[N + f] |= bits
     crowded = np.bitwise_count(acc).sum(axis=(0, 2), dtype=np.int64)
     prox = crowded / params.resample_points
     return base + params.lambda_proximity * prox, prox
@@ -145,12 +164,13 @@ def score_all(tables: ScoringTables, params: PrefilterConfig) -> np.ndarray:
 
 def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
                     dt: float, k: int | None = None, worst: bool = False,
-                    tables: ScoringTables | None = None) -> list[JointCandidate]:
-    """Pi_top: the k best (or, with ``worst``, the k worst) combinations, best first."""
+                    tables: ScoringTables | None = None, fixed=None) -> list[JointCandidate]:
+    """Pi_top: the k best (or, with ``worst``, the k worst) combinations, best first
+    (``fixed``: see ``scoring_tables``)."""
     k = params.top_k if k is None else k
     if any(len(p) == 0 for p in per_agent):
         return []
-    tables = tables or scoring_tables(per_agent, params, dt)
+    tables = tables or scoring_tables(per_agent, params, dt, fixed)
     total = int(np.prod(tables.counts))
     sign = -1.0 if worst else 1.0
     keep_idx = np.zeros(0, dtype=np.int64)
@@ -184,7 +204,7 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
 
 def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
                            dt: float, k: int | None = None,
-                           tables: ScoringTables | None = None) -> list[JointCandidate]:
+                           tables: ScoringTables | None = None, fixed=None) -> list[JointCandidate]:
     """The same Pi_top as :func:`prefilter_top_k`, without enumerating the Cartesian product.
 
     Best-first branch and bound over agents in order: a partial assignment's bound is its
@@ -198,26 +218,31 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
     k = params.top_k if k is None else k
     if any(len(p) == 0 for p in per_agent):
         return []
-    tables = tables or scoring_tables(per_agent, params, dt)
-    N = len(per_agent)
-    W = next(iter(tables.masks.values())).shape[-1] if tables.masks else 1
+    tables = tables or scoring_tables(per_agent, params, dt, fixed)
+    N, F = len(per_agent), tables.num_fixed
+    W = _words(tables)
     rest = np.concatenate([np.cumsum([b.min() for b in tables.base][::-1])[::-1], [0.0]])
     scale = params.lambda_proximity / params.resample_points
 
     def masks_with(choice, masks, i, c):
-        """Per-agent proximity masks after assigning path c to agent i."""
+        """Proximity masks (the F predicted agents', then one per assigned agent) after
+        assigning path c to agent i."""
         new = [m.copy() for m in masks] + [np.zeros(W, dtype=np.uint64)]
         for j, cj in enumerate(choice):
             bits = tables.masks[(j, i)][cj, c]
-            new[j] |= bits
-            new[i] |= bits
+            new[F + j] |= bits
+            new[F + i] |= bits
+        for f in range(F):
+            bits = tables.fixed_masks[(i, f)][c]
+            new[f] |= bits
+            new[F + i] |= bits
         return new
 
     def score(base, masks):
         return base + scale * sum(int(np.bitwise_count(m).sum()) for m in masks)
 
     pad = (-1,) * N
-    heap = [(rest[0], pad, (), 0.0, [])]
+    heap = [(rest[0], pad, (), 0.0, [np.zeros(W, dtype=np.uint64) for _ in range(F)])]
     out = []
     while heap and len(out) < k:
         bound, _, choice, base, masks = heapq.heappop(heap)

@@ -9,14 +9,17 @@ from pydrake.common.value import Value
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from ..dynamics import INPUT_SIZE, STATE_SIZE
+from ..game.mpc import plan_from_next_tick
 
 
 class PotentialGameMpc(LeafSystem):
     """Periodic discrete update every dt: one ``game.step``.
 
-    Inputs ``joint_state`` (3N) and, for games that need it, ``plan`` (the HomotopyPlanner's
+    Inputs ``joint_state`` (3N), ``velocities`` (2N, the AgentPredictor's; unconnected: the
+    predicted agents stand still) and, for games that need it, ``plan`` (the HomotopyPlanner's
     Pi_top, abstract). Outputs ``command`` (2N, zero-order hold) and ``diagnostics``
-    (``game.diagnostic_fields``), both state output ports. The game's memory (previous plan,
+    (``game.diagnostic_fields``), both state output ports, and ``plan_prediction`` (the applied
+    plan from the next tick on, for the planner; computed from the state only). The game's memory (previous plan,
     warm starts, previous homotopy class) lives in discrete state, so the system keeps no
     run-time data; ``game`` holds only the pre-built program. No solve in an output calc.
     """
@@ -30,19 +33,36 @@ class PotentialGameMpc(LeafSystem):
         self._joint_state = self.DeclareVectorInputPort("joint_state", STATE_SIZE * N)
         self._plan = (self.DeclareAbstractInputPort("plan", Value[object](None))
                       if game.needs_plan else None)
+        # the AgentPredictor's velocity estimates (2N), for the predicted agents (optional)
+        self._velocities = self.DeclareVectorInputPort("velocities", 2 * N)
         self._command = self.DeclareDiscreteState(INPUT_SIZE * N)
         self._memory = self.DeclareDiscreteState(game.initial_memory())
         self._diagnostics = self.DeclareDiscreteState(len(self.diagnostic_fields))
         self.DeclareStateOutputPort("command", self._command)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
+        T, P = game.horizon, game.num_players
+        # [valid, positions (P, T+1, 2)]: the players' applied plan from the next tick on, for
+        # the planner's predictions of them (computed from the state alone: no feedthrough)
+        self.DeclareVectorOutputPort(
+            "plan_prediction", 1 + P * (T + 1) * 2, self._calc_plan_prediction,
+            prerequisites_of_calc={self.discrete_state_ticket(self._memory)})
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._tick)
+
+    def _calc_plan_prediction(self, context, output):
+        plan = plan_from_next_tick(self.game.plan_memory(context.get_discrete_state(self._memory).value()))
+        if plan is None:
+            output.SetFromVector(np.zeros(output.size()))
+        else:
+            output.SetFromVector(np.concatenate([[1.0], plan.reshape(-1)]))
 
     def _tick(self, context, discrete_state):
         start = time.perf_counter()
         x = self._joint_state.Eval(context).reshape(self._N, STATE_SIZE)
         plan = self._plan.Eval(context) if self._plan is not None else None
+        velocities = (self._velocities.Eval(context).reshape(self._N, 2)
+                      if self._velocities.HasValue(context) else None)
         memory = context.get_discrete_state(self._memory).value()
-        command, memory, diag = self.game.step(x, memory, plan)
+        command, memory, diag = self.game.step(x, memory, plan, velocities)
         diag["total_ms"] = 1e3 * (time.perf_counter() - start) + diag.get("planner_ms", 0.0) \
             + diag.get("prefilter_ms", 0.0)
         values = np.array([diag[f] for f in self.diagnostic_fields])

@@ -17,8 +17,9 @@ class NhOrcaController(LeafSystem):
     ``diagnostics`` (state output ports).
 
     ORCA's velocity of an agent it commands is the holonomic velocity chosen for it at the
-    previous tick (as in NH-ORCA); a scripted agent's is estimated from its positions one tick
-    apart. Both live in discrete state. The symmetry-breaking perturbation is drawn from a
+    previous tick (as in NH-ORCA), in discrete state; an agent it does not command (scripted,
+    observed only) has the AgentPredictor's estimate (input ``velocities``; zero in
+    ``stationary`` mode), as in the games. The symmetry-breaking perturbation is drawn from a
     generator seeded by (orca.seed, tick).
     """
 
@@ -30,10 +31,13 @@ class NhOrcaController(LeafSystem):
         N = self._N = scenario.num_agents
         self._goals = np.array([a.goal for a in scenario.agents], dtype=float)
         self._joint_state = self.DeclareVectorInputPort("joint_state", STATE_SIZE * N)
+        self._velocities = self.DeclareVectorInputPort("velocities", 2 * N)
         self._command = self.DeclareDiscreteState(INPUT_SIZE * N)
-        # previous positions, previous holonomic velocities, valid, tick
-        self._memory = self.DeclareDiscreteState(4 * N + 2)
-        self._scripted = np.array([a.scripted is not None for a in scenario.agents])
+        # previous holonomic velocities, valid, tick
+        self._memory = self.DeclareDiscreteState(2 * N + 2)
+        modes = scenario.prediction_modes()
+        self._observed = np.array([m != "commanded" for m in modes])
+        self._moving = np.array([m != "stationary" for m in modes])
         self._diagnostics = self.DeclareDiscreteState(len(self.diagnostic_fields))
         self.DeclareStateOutputPort("command", self._command)
         self.DeclareStateOutputPort("diagnostics", self._diagnostics)
@@ -44,19 +48,18 @@ class NhOrcaController(LeafSystem):
         s, N, dt = self._scenario, self._N, self._scenario.control.dt
         x = self._joint_state.Eval(context).reshape(N, STATE_SIZE)
         memory = context.get_discrete_state(self._memory).value()
-        previous = memory[:2 * N].reshape(N, 2)
-        holonomic = memory[2 * N:4 * N].reshape(N, 2)
-        valid, tick = memory[4 * N] > 0.5, int(memory[4 * N + 1])
-        velocities = np.where(self._scripted[:, None], (x[:, :2] - previous) / dt, holonomic)
-        if not valid:
-            velocities = np.zeros((N, 2))
+        holonomic = memory[:2 * N].reshape(N, 2)
+        valid, tick = memory[2 * N] > 0.5, int(memory[2 * N + 1])
+        estimated = (self._velocities.Eval(context).reshape(N, 2) if self._velocities.HasValue(context)
+                     else np.zeros((N, 2))) * self._moving[:, None]
+        velocities = np.where(self._observed[:, None], estimated, holonomic if valid else 0.0)
         rng = np.random.default_rng([s.orca.seed, tick])
         holonomic, commands, infeasible = nh_orca_commands(
             x, velocities, self._goals, s.orca, s.limits, dt, rng)
         elapsed = 1e3 * (time.perf_counter() - start)
         discrete_state.get_mutable_vector(self._command).SetFromVector(commands.reshape(-1))
         discrete_state.get_mutable_vector(self._memory).SetFromVector(
-            np.concatenate([x[:, :2].reshape(-1), holonomic.reshape(-1), [1.0, tick + 1]]))
+            np.concatenate([holonomic.reshape(-1), [1.0, tick + 1]]))
         discrete_state.get_mutable_vector(self._diagnostics).SetFromVector(
             np.array([elapsed, elapsed, float(infeasible), 0.0]))
         return EventStatus.Succeeded()

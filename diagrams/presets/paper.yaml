@@ -1,0 +1,7 @@
+# The paper's method as published (RA-L 2026), for side-by-side runs:
+#   homogame run --preset paper;  homogame benchmark table1 --preset paper ...
+# The homotopy planner sees every other agent as a disk where it is now (not where it will
+# be), the game keeps the candidate of lowest Phi_h + lambda (each against its own
+# references), Pi_top holds only homotopy candidates (no free candidate).
+planner: {others: snapshot}
+homotopy: {selection: potential, free_candidate: false}
