@@ -32,6 +32,32 @@ def planning_configuration(num_agents: int, seed: int):
     return along_straight_lines(agents, f), np.array([a.goal for a in agents])
 
 
+RICH_VALID = {3: 4, 4: 8, 5: 16}  # |Pi_valid| at least 2^(N-1) (more agents: 16)
+
+
+def rich_configuration(num_agents: int, seed: int, scenario: Scenario):
+    """Experiment 1's configurations (the paper: "selected to generate a rich set of valid
+    homotopy combinations"): seeded crossings part-way, f ~ U(0.15, 0.45) along the straight
+    lines, redrawn until every two agents are at least 1.2 m apart (the game's 1 m holds at
+    the start: every trial starts feasible) and |Pi_valid| >= RICH_VALID[N] (the paper's
+    snapshot planner). Returns (positions, goals, Pi_valid per agent)."""
+    from .homotopy import plan_all
+
+    rng = np.random.default_rng([seed, 1])
+    c = scenario.control
+    for attempt in range(1000):
+        agents = random_agents(num_agents, seed * 1000 + attempt)
+        positions = along_straight_lines(agents, rng.uniform(0.15, 0.45))
+        d = np.linalg.norm(positions[:, None] - positions[None], axis=-1)
+        if d[np.triu_indices(num_agents, 1)].min() < 1.2:
+            continue
+        goals = np.array([a.goal for a in agents])
+        per_agent = plan_all(positions, goals, scenario.planner, c.v_ref * c.dt)
+        if np.prod([len(p) for p in per_agent]) >= RICH_VALID.get(num_agents, 16):
+            return positions, goals, per_agent
+    raise ValueError(f"seed: no rich configuration of {num_agents} agents for seed {seed}")  # pragma: no cover
+
+
 def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -> dict:
     """Planner (Algorithm 1) and prefilter (Algorithm 2) time per planning call."""
     s = scenario or Scenario()

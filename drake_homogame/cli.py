@@ -47,12 +47,13 @@ def write_trajectories_csv(result, path: Path) -> None:
 
 def _load(args):
     if getattr(args, "seed", None) is not None:
-        from .scenarios import random_scenario
+        from .scenarios import random_scenario, walker_scenario
         if args.scenario:
             raise ScenarioError("--seed: give a scenario file or --seed/--agents, not both")
         if args.agents < 2:
             raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
-        scenario = random_scenario(args.agents, args.seed)
+        scenario = (walker_scenario(args.seed) if getattr(args, "walkers", False)
+                    else random_scenario(args.agents, args.seed))
         if getattr(args, "controller", None):
             scenario.controller = args.controller
         return _overridden(scenario, args)
@@ -106,7 +107,8 @@ def cmd_run(args) -> int:
     from .plotting import animate_trajectories, plot_trajectories
 
     scenario = _load(args)
-    stem = f"random{args.agents}_seed{args.seed}" if args.seed is not None else resolve_scenario(args.scenario).stem
+    stem = (resolve_scenario(args.scenario).stem if args.seed is None else
+            f"walkers_seed{args.seed}" if args.walkers else f"random{args.agents}_seed{args.seed}")
     if args.sim:
         scenario.plant = None
     elif args.plant:
@@ -264,8 +266,9 @@ def cmd_bench_planner(args) -> int:
 def cmd_benchmark(args) -> int:
     from . import evaluation
 
-    if args.trials < 1:
-        raise ScenarioError(f"--trials: must be positive, got {args.trials}")
+    args.trials_all, args.trials = args.trials, args.trials[0]
+    if min(args.trials_all) < 1:
+        raise ScenarioError(f"--trials: must be positive, got {args.trials_all}")
     if args.workers < 1:
         raise ScenarioError(f"--workers: must be positive, got {args.workers}")
     if any(n < 2 for n in args.agents):
@@ -278,7 +281,7 @@ def cmd_benchmark(args) -> int:
         from .config import Scenario, apply_overrides
         from .scenarios import random_agents
         apply_overrides(Scenario(agents=random_agents(3, 0)), assignments)
-    if args.which in ("table1", "stress", "irrational", "walkers") and args.solver:
+    if args.which in ("table1", "stress", "irrational", "walkers", "ablations") and args.solver:
         common["solver"] = args.solver
     if args.which == "table1":
         r = evaluation.run_table1(args.trials, args.agents[0], out, controllers=args.controllers,
@@ -291,6 +294,15 @@ def cmd_benchmark(args) -> int:
     elif args.which == "timing":
         r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0,
                                   solvers=args.solvers, **common)
+    elif args.which == "congestion":
+        counts = args.trials_all if len(args.trials_all) > 1 else args.trials_all * len(args.agents)
+        if len(counts) != len(args.agents):
+            raise ScenarioError(f"--trials: one count for every N, or one for all; got {args.trials_all} "
+                                f"for --agents {args.agents}")
+        r = evaluation.run_congestion(dict(zip(args.agents, counts)), out, time_limit=args.time_limit, **common)
+    elif args.which == "ablations":
+        r = evaluation.run_ablations(args.trials, args.agents[0], out, first_seed=args.first_seed,
+                                     time_limit=args.time_limit, **common)
     elif args.which == "walkers":
         r = evaluation.run_walkers(args.trials, out, first_seed=args.first_seed,
                                    time_limit=args.time_limit, **common)
@@ -329,6 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--gif", action="store_true", help="also write an animated GIF")
     run.add_argument("--seed", type=int, help="run the seeded random scenario of the benchmarks instead")
     run.add_argument("--agents", type=int, default=3, help="agents of the --seed scenario (default 3)")
+    run.add_argument("--walkers", action="store_true",
+                     help="with --seed: the seeded scenario of the walkers benchmark (2-4 robots and a walker)")
     run.add_argument("--mcap", help="also write an MCAP log of the simulation to this file "
                      "(a run on hardware always writes DIR/<plant.log>)")
     run.add_argument("--sim", action="store_true",
@@ -373,9 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
     hom.set_defaults(func=cmd_homotopy)
 
     bm = sub.add_parser("benchmark", help="the paper's experiments: table1, irrational, prefilter-rank, "
-                        "timing, stress; walkers (who never yield)")
-    bm.add_argument("which", choices=["table1", "irrational", "prefilter-rank", "timing", "stress", "walkers"])
-    bm.add_argument("--trials", type=int, default=100)
+                        "timing, stress; walkers (who never yield); ablations (ours against the paper's); "
+                        "congestion (Table I at several N)")
+    bm.add_argument("which", choices=["table1", "irrational", "prefilter-rank", "timing", "stress", "walkers",
+                                      "ablations", "congestion"])
+    bm.add_argument("--trials", type=int, nargs="+", default=[100],
+                    help="runs (seeds) per agent count; congestion: one count for every N, e.g. 100 50 50 50")
     bm.add_argument("--agents", type=int, nargs="+", default=None,
                     help="agent counts (table1 uses the first; default 3, or 3 4 5 6 for timing)")
     bm.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
@@ -386,7 +403,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
     bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
     bm.add_argument("--first-seed", type=int, default=0,
-                    help="table1, walkers: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
+                    help="table1, walkers, ablations: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
     bm.add_argument("--solver", choices=["snopt", "ipopt", "sqp-rti"],
                     help="table1, stress, irrational, walkers: the games' solver (default: the scenario's, SNOPT)")
     bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
@@ -418,7 +435,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if getattr(args, "command", None) == "benchmark" and args.agents is None:
-        args.agents = {"timing": [3, 4, 5, 6, 8], "prefilter-rank": [3, 4, 5], "stress": [3, 4, 5]}.get(args.which, [3])
+        args.agents = {"timing": [3, 4, 5, 6, 8], "prefilter-rank": [3, 4, 5], "stress": [3, 4, 5],
+                       "congestion": [3, 4, 5, 6]}.get(args.which, [3])
     try:
         return args.func(args)
     except ScenarioError as exc:

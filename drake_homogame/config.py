@@ -196,6 +196,10 @@ class HomotopyConfig:
     homotopy candidate does better, so choosing a class is never forced on the agents. Its
     deadlocks (the baseline game's) are watched: once a player short of its goal has stood
     still for ``stall_time`` seconds under it, it stays out for as long again.
+
+    ``retry_failed``: when every candidate failed from its warm start, solve them again from
+    their references before falling back, as the baseline game does with its one solve
+    (before issue 15 the homotopy game did not).
     """
 
     beta_o: float = 1.0
@@ -206,6 +210,7 @@ class HomotopyConfig:
     lambda_time: float = 0.5
     free_candidate: bool = True
     stall_time: float = 2.0
+    retry_failed: bool = True
 
 
 @dc.dataclass

@@ -62,23 +62,25 @@ def _run_simulation(job: dict) -> dict:
     return out
 
 
+# Experiment 1's OCP solved to convergence: SQP-RTI iterated (it converges to SNOPT's solution,
+# tests/test_sqp_rti.py), every step taken
+EXPERIMENT1_SOLVER = ("game.solver=sqp-rti", "game.rti_iterations=15", "game.rti_early_exit=false")
+
+
 def _run_prefilter_rank(job: dict) -> dict:
-    from .benchmarks import planning_configuration
-    from .config import Scenario
+    from .benchmarks import rich_configuration
+    from .config import Scenario, apply_overrides
     from .game.homotopy_game import HomotopyGame, solve_candidate
-    from .homotopy import plan_all, prefilter_top_k
+    from .homotopy import prefilter_top_k
     from .scenarios import random_agents
 
     s = Scenario()
     s.agents = random_agents(int(job["agents"]), int(job["seed"]))
-    if job.get("set"):
-        from .config import apply_overrides
-        s = apply_overrides(s, job["set"].split(";"))
+    s = apply_overrides(s, [*EXPERIMENT1_SOLVER, *(job["set"].split(";") if job.get("set") else [])])
     c = s.control
-    positions, goals = planning_configuration(int(job["agents"]), int(job["seed"]))
+    positions, goals, per_agent = rich_configuration(int(job["agents"]), int(job["seed"]), s)
     heading = np.arctan2(goals[:, 1] - positions[:, 1], goals[:, 0] - positions[:, 0])
     x = np.column_stack([positions, heading])
-    per_agent = plan_all(positions, goals, s.planner, c.v_ref * c.dt)
     ranked = prefilter_top_k(per_agent, s.prefilter, c.dt, k=int(np.prod([len(p) for p in per_agent])))
     game = HomotopyGame(s)
     costs = []
@@ -551,13 +553,20 @@ WALKER_VARIANTS = (  # (label, controller, overrides)
 )
 
 
-def walker_jobs(trials: int, variants=WALKER_VARIANTS, solver=None, overrides=(), first_seed: int = 0,
-                time_limit=None) -> list:
-    """One job per (seed, variant); a variant's own overrides come before the sweep's."""
-    return [{"kind": "run", "walkers": True, "agents": 0, "seed": first_seed + t, "controller": c,
+def variant_jobs(trials: int, variants, scenario: dict, solver=None, overrides=(), first_seed: int = 0,
+                 time_limit=None) -> list:
+    """One job per (seed, variant) on the scenarios ``scenario`` names ({"walkers": True} or
+    {"agents": N}); a variant's own overrides come before the sweep's."""
+    return [{"kind": "run", "agents": 0, **scenario, "seed": first_seed + t, "controller": c,
              "variant": label, "time_limit": time_limit, **({"solver": solver} if solver else {}),
              **({"set": ";".join([*sets, *overrides])} if sets or overrides else {})}
             for t in range(trials) for label, c, sets in variants]
+
+
+def walker_jobs(trials: int, variants=WALKER_VARIANTS, solver=None, overrides=(), first_seed: int = 0,
+                time_limit=None) -> list:
+    """The walkers benchmark's jobs (``variant_jobs``)."""
+    return variant_jobs(trials, variants, {"walkers": True}, solver, overrides, first_seed, time_limit)
 
 
 def walkers_summary(results: list, variants=WALKER_VARIANTS) -> dict:
@@ -636,6 +645,187 @@ def run_walkers(trials: int, out: Path, workers: int = 1, scheduler=None, resume
         _plot_stored_trajectories(firsts, out / "walkers_trajectories.png",
                                   lambda r: f"{r['job']['variant']} (seed {r['job']['seed']})")
     return {"markdown": md, "summary": summary, "results": results}
+
+
+# --------------------------------------------------------------------------------------
+# Ablations (issue 15): what each departure from the paper changes, paired with the baseline
+# --------------------------------------------------------------------------------------
+
+PAPER = ("planner.others=snapshot", "homotopy.selection=potential", "homotopy.free_candidate=false",
+         "prediction.mode=player")  # diagrams/presets/paper.yaml (a test checks they agree)
+ABLATION_VARIANTS = (  # (label, controller, overrides)
+    ("baseline", "baseline", ()),
+    ("paper", "homotopy", PAPER),
+    ("paper + predicted planner", "homotopy", (*PAPER, "planner.others=predicted")),
+    ("paper + arrival selection", "homotopy", (*PAPER, "homotopy.selection=arrival")),
+    ("paper + free candidate", "homotopy", (*PAPER, "homotopy.free_candidate=true")),
+    ("paper, no retry from references", "homotopy", (*PAPER, "homotopy.retry_failed=false")),
+    ("ours without the predicted planner", "homotopy", ("planner.others=snapshot",)),
+    ("ours without arrival selection", "homotopy", ("homotopy.selection=potential",)),
+    ("ours without the free candidate", "homotopy", ("homotopy.free_candidate=false",)),
+    ("ours", "homotopy", ()),
+)
+
+
+def _paired_rows(results: list, reference: str, variants) -> list:
+    """Per variant, against ``reference`` on the seeds both finished with success: completion
+    time and path length per agent, mean inter-agent distance per run."""
+    by = {}
+    for r in results:
+        if r["status"] == "ok":
+            by.setdefault(r["job"]["variant"], {})[r["job"]["seed"]] = r["metrics"]
+    ref = by.get(reference, {})
+    rows = []
+    for label, _, _ in variants:
+        mine = by.get(label, {})
+        seeds = [k for k in sorted(set(mine) & set(ref)) if mine[k]["success"] and ref[k]["success"]]
+
+        def agents(m, field):
+            return np.array([a[field] for k in seeds for a in m[k]["agents"]
+                             if not a["scripted"] and not a.get("observed")], float)
+
+        finished = [a for m in mine.values() for a in m["agents"]
+                    if not a["scripted"] and not a.get("observed") and a["reached"]]
+        row = {"label": label, "runs": len(mine), "success": sum(m["success"] for m in mine.values()),
+               "collisions": sum(m["collisions"] for m in mine.values()),
+               "collision_runs": sum(m["collisions"] > 0 for m in mine.values()),
+               "timeouts": sum(not all(a["reached"] for a in m["agents"] if not a["scripted"] and not a.get("observed"))
+                               for m in mine.values()),
+               "failure_ticks": sum(m["solver_failures"] for m in mine.values()), "paired": len(seeds),
+               "all_completion_time": _mean_std(a["completion_time"] for a in finished),
+               "all_completion_times": [a["completion_time"] for a in finished],
+               "min_distance_all": _mean_std(m["min_inter_agent_distance"] for m in mine.values()),
+               "mean_distance_all": _mean_std(m["mean_inter_agent_distance"] for m in mine.values())}
+        for field in ("completion_time", "path_length"):
+            a, b = agents(mine, field), agents(ref, field)
+            row[field] = float(a.mean()) if a.size else None
+            row[field + "_%"] = 100 * (a.mean() / b.mean() - 1) if a.size else None
+        a = np.array([mine[k]["mean_inter_agent_distance"] for k in seeds], float)
+        b = np.array([ref[k]["mean_inter_agent_distance"] for k in seeds], float)
+        row["mean_distance"] = float(a.mean()) if a.size else None
+        row["mean_distance_%"] = 100 * (a.mean() / b.mean() - 1) if a.size else None
+        rows.append(row)
+    return rows
+
+
+def ablations_markdown(rows: list, trials: int, agents: int, reference: str = "baseline") -> str:
+    def pct(v):
+        return "-" if v is None else f"{v:+.1f} %"
+
+    lines = [f"Ablations: {trials} seeded crossings of {agents} robots; paired against the {reference} "
+             "game on the seeds both finished", "",
+             "| variant | success | collisions | failure ticks | completion time [s] (vs baseline) | "
+             "path length [m] (vs baseline) | mean inter-agent distance [m] (vs baseline) |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        def val(field):
+            return "-" if r[field] is None else f"{r[field]:.2f} ({pct(r[field + '_%'])})"
+        lines.append(f"| {r['label']} | {r['success']}/{r['runs']} | {r['collisions']} | {r['failure_ticks']} | "
+                     f"{val('completion_time')} | {val('path_length')} | {val('mean_distance')} |")
+    return "\n".join(lines) + "\n"
+
+
+def run_ablations(trials: int, agents: int, out: Path, workers: int = 1, scheduler=None, resume=False,
+                  progress=True, solver=None, overrides=(), first_seed: int = 0, time_limit=None,
+                  variants=ABLATION_VARIANTS) -> dict:
+    """``homogame benchmark ablations``: the paper's configuration, ours, and each of our
+    departures added to the paper's or taken from ours, paired with the baseline game."""
+    out = Path(out)
+    jobs = variant_jobs(trials, variants, {"agents": agents}, solver, overrides, first_seed, time_limit)
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "ablations")
+    rows = _paired_rows(results, "baseline", variants)
+    md = ablations_markdown(rows, trials, agents)
+    (out / "ablations.md").write_text(md)
+    (out / "ablations.json").write_text(json.dumps({"trials": trials, "agents": agents, "rows": rows,
+                                                    "complete": len(results) == len(jobs)}, indent=2) + "\n")
+    return {"markdown": md, "rows": rows, "results": results}
+
+
+# --------------------------------------------------------------------------------------
+# Table I at several N and the congestion curve (issue 15)
+# --------------------------------------------------------------------------------------
+
+CONGESTION_VARIANTS = (
+    ("homotopy", "homotopy", ()),
+    ("baseline", "baseline", ()),
+    ("nh-orca", "nh-orca", ()),
+    ("paper", "homotopy", PAPER),
+)
+
+
+def congestion_markdown(per_n: dict, trials: dict) -> str:
+    """Table I per N: every variant over all its runs, and paired against the baseline."""
+    lines = []
+    for n, rows in per_n.items():
+        lines += [f"N = {n}: {trials[n]} seeded crossings (paired: against the baseline, per agent, on the "
+                  "seeds both finished)", "",
+                  "| controller | success | collision runs | timeouts | failure ticks | completion time [s] | "
+                  "min / mean inter-agent distance [m] | paired: completion time | path length | "
+                  "mean inter-agent distance |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in rows:
+            def pct(v):
+                return "-" if v is None else f"{v:+.1f} %"
+            lines.append(f"| {r['label']} | {r['success']}/{r['runs']} | {r['collision_runs']} | {r['timeouts']} | "
+                         f"{r['failure_ticks']} | {_fmt(r['all_completion_time'])} | "
+                         f"{_fmt(r['min_distance_all'])} / {_fmt(r['mean_distance_all'])} | "
+                         f"{pct(r['completion_time_%'])} | {pct(r['path_length_%'])} | {pct(r['mean_distance_%'])} |")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def plot_congestion(per_n: dict, path: Path) -> Path:
+    """Mean completion time against N per controller, with the spread (interquartile range of
+    the agents' completion times) and the success rate."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ns = sorted(per_n)
+    labels = [r["label"] for r in per_n[ns[0]]]
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 4.5))
+    for m, label in enumerate(labels):
+        rows = [next(r for r in per_n[n] if r["label"] == label) for n in ns]
+        mean = [r["all_completion_time"]["mean"] or np.nan for r in rows]
+        q = [np.percentile(r["all_completion_times"], [25, 75]) if r["all_completion_times"] else [np.nan] * 2
+             for r in rows]
+        x = np.array(ns) + 0.06 * (m - (len(labels) - 1) / 2)
+        ax.errorbar(x, mean, yerr=np.abs(np.array(q).T - mean), marker="o", capsize=4, label=label)
+        ax2.plot(ns, [100.0 * r["success"] / max(r["runs"], 1) for r in rows], marker="o", label=label)
+    ax.set_xlabel("robots N")
+    ax.set_ylabel("completion time [s] (mean, bars: interquartile)")
+    ax.set_title("congestion: time to the goal against N")
+    ax2.set_xlabel("robots N")
+    ax2.set_ylabel("success [%]")
+    ax2.set_title("runs where every robot arrived, no collision")
+    for a in (ax, ax2):
+        a.set_xticks(ns)
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+def run_congestion(trials: dict, out: Path, workers: int = 1, scheduler=None, resume=False,
+                   progress=True, solver=None, overrides=(), time_limit=None,
+                   variants=CONGESTION_VARIANTS) -> dict:
+    """``homogame benchmark congestion``: Table I at each N of ``trials`` ({N: trials}) for
+    every variant (ours, the baseline, NH-ORCA, the paper's), paired against the baseline,
+    and the congestion curve (``congestion.png``)."""
+    out = Path(out)
+    jobs = [j for n, t in trials.items()
+            for j in variant_jobs(t, variants, {"agents": n}, solver, overrides, 0, time_limit)]
+    results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "congestion")
+    per_n = {n: _paired_rows([r for r in results if r["job"]["agents"] == n], "baseline", variants)
+             for n in trials}
+    md = congestion_markdown(per_n, trials)
+    (out / "congestion.md").write_text(md)
+    (out / "congestion.json").write_text(json.dumps({"trials": {str(n): t for n, t in trials.items()},
+                                                     "rows": {str(n): r for n, r in per_n.items()},
+                                                     "complete": len(results) == len(jobs)}, indent=2) + "\n")
+    plot_congestion(per_n, out / "congestion.png")
+    return {"markdown": md, "rows": per_n, "results": results}
 
 
 # --------------------------------------------------------------------------------------

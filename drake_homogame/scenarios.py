@@ -69,6 +69,7 @@ def along_straight_lines(agents, fraction: float) -> np.ndarray:
 
 WALKER_KINDS = ("crossing", "head-on", "diagonal", "stop-and-go", "reversing", "standing")
 WALKER_TURN_RATE = 2.0  # rad/s: a person turns on the spot
+WALKER_CLEARANCE = 1.5  # m: the walker starts, stands and ends this far from the robots' starts and goals
 
 
 def _meeting_point(agents) -> np.ndarray:
@@ -103,7 +104,7 @@ def walker_agent(kind: str, robots, rng, v_ref: float = 0.5) -> AgentConfig:
         r = robots[int(rng.integers(len(robots)))]
         s, g = np.asarray(r.start[:2]), np.asarray(r.goal)
         along = (s - g) / np.linalg.norm(s - g)
-        start = g - 0.8 * along + rng.uniform(-0.2, 0.2) * np.array([-along[1], along[0]])
+        start = g - 1.6 * along + rng.uniform(-0.2, 0.2) * np.array([-along[1], along[0]])
         waypoints = [s + 1.0 * along]
     elif kind == "diagonal":
         through = meet + rng.uniform(-0.6, 0.6, 2)
@@ -129,15 +130,25 @@ def walker_scenario(seed: int, base: Scenario | None = None) -> Scenario:
     (``walker_agent``), of kind ``WALKER_KINDS[seed % 6]``: crossing the robots' meeting point
     when they get there, head-on along a robot's path, diagonal through the middle, stopping
     in the middle for 2-5 s and walking on, walking into the middle and back, or standing
-    0.8-1.2 m beside a robot's path. Redrawn until the starts and goals are valid."""
+    0.8-1.2 m beside a robot's path. Redrawn until the starts and goals are valid, the walker
+    starts at least WALKER_CLEARANCE from every robot's start and ends (or stands) as far
+    from every robot's goal: a person standing on a robot's goal, or starting on top of it,
+    is a case no controller can pass."""
     import copy
 
     rng = np.random.default_rng([seed, 16])
     kind = WALKER_KINDS[seed % len(WALKER_KINDS)]
-    for attempt in range(200):
+    for attempt in range(500):
         robots = random_agents(int(rng.integers(2, 5)), seed * 1000 + attempt)
         scenario = copy.deepcopy(base) if base is not None else Scenario()
-        scenario.agents = robots + [walker_agent(kind, robots, rng, scenario.control.v_ref)]
+        walker = walker_agent(kind, robots, rng, scenario.control.v_ref)
+        stands = [walker.scripted.waypoints[-1]] + [
+            wp for wp, w in zip(walker.scripted.waypoints, walker.scripted.waits) if w > 0]
+        near = [np.hypot(*(np.asarray(walker.start[:2]) - a.start[:2])) for a in robots] + [
+            np.hypot(*(np.asarray(p) - a.goal)) for p in stands for a in robots]
+        if min(near) < WALKER_CLEARANCE:
+            continue
+        scenario.agents = robots + [walker]
         try:
             return validate_scenario(scenario)
         except ScenarioError:

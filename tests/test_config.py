@@ -110,3 +110,18 @@ def test_cli_subprocess_no_traceback(tmp_path):
 def test_swapping_places_is_allowed():
     s = load_scenario_text("agents: [{start: [0, 0, 0], goal: [4, 0]}, {start: [4, 0, 3.14], goal: [0, 0]}]")
     assert s.num_agents == 2
+
+
+def test_the_paper_preset_sets_what_the_ablations_call_the_paper():
+    from drake_homogame.cli import resolve_preset
+    from drake_homogame.config import preset_assignments
+    from drake_homogame.evaluation import PAPER
+
+    assert sorted(preset_assignments(resolve_preset("paper"))) == sorted(PAPER)
+
+
+def test_a_missing_preset_names_the_known_ones(capsys):
+    from drake_homogame.cli import main
+
+    assert main(["run", "--preset", "nope"]) == 2
+    assert "--preset: no preset 'nope' (known: paper)" in capsys.readouterr().err

@@ -115,3 +115,28 @@ def test_paired_comparison_uses_only_runs_both_sweeps_finished(tmp_path):
     md = paired_comparison(a, b)
     assert "3 common runs, 2 finished by both" in md
     assert "| completion_time [s] | 12.000 | 13.200 | +10.0 % | +1.200 |" in md
+
+
+def test_congestion_writes_table1_per_n_paired_with_the_baseline_and_the_curve(tmp_path):
+    assert main(["benchmark", "congestion", "--agents", "3", "4", "--trials", "2", "1", "--workers", "2",
+                 "--time-limit", "2", "--out", str(tmp_path)]) == 0
+    md = (tmp_path / "congestion.md").read_text()
+    assert "N = 3: 2 seeded crossings" in md and "N = 4: 1 seeded crossings" in md
+    for label in ("| homotopy |", "| baseline |", "| nh-orca |", "| paper |"):
+        assert md.count(label) == 2
+    data = json.loads((tmp_path / "congestion.json").read_text())
+    assert [r["runs"] for r in data["rows"]["3"]] == [2, 2, 2, 2]
+    assert (tmp_path / "congestion.png").read_bytes()[:4] == b"\x89PNG"
+    assert main(["benchmark", "congestion", "--agents", "3", "4", "--trials", "1", "2", "3",
+                 "--out", str(tmp_path)]) == 2   # a count for each N, or one for all
+
+
+def test_ablations_pair_every_variant_with_the_baseline(tmp_path):
+    from drake_homogame.evaluation import ABLATION_VARIANTS
+
+    assert main(["benchmark", "ablations", "--trials", "1", "--workers", "2", "--time-limit", "1.5",
+                 "--out", str(tmp_path)]) == 0
+    rows = json.loads((tmp_path / "ablations.json").read_text())["rows"]
+    assert [r["label"] for r in rows] == [v[0] for v in ABLATION_VARIANTS]
+    assert all(r["runs"] == 1 for r in rows)
+    assert "| paper + predicted planner |" in (tmp_path / "ablations.md").read_text()

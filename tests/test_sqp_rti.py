@@ -234,6 +234,7 @@ def test_after_a_tick_where_every_candidate_fails_the_next_continues_from_its_it
     crossing.game.solver = "sqp-rti"
     crossing.game.rti_violation_tolerance = 1e-12   # no step passes the check
     crossing.homotopy.free_candidate = False        # (its distance rows can all be inactive)
+    crossing.homotopy.retry_failed = False          # (a patient retry may converge exactly)
     game = HomotopyGame(crossing)
     x, plan = _part_way(crossing, 0.3)
     solved = len(plan.top[:game.K])

@@ -104,8 +104,9 @@ def test_the_constant_velocity_prediction_of_a_walker_matches_its_motion():
 def test_a_person_standing_near_the_crossing_does_not_stop_the_robots(solver):
     scenario = load_scenario_text(STANDING_PERSON)
     scenario.game.solver = solver
-    if solver == "snopt":
+    if solver == "snopt":   # a few SNOPT solves a tick: keep the test short (they arrive by ~22 s)
         scenario.prefilter.top_k = 1
+        scenario.simulation.time_limit = 26.0
     m = compute_metrics(simulate(scenario))
     assert m["success"], [a["reached"] for a in m["agents"]]
     assert m["walker_collisions"] == 0 and m["min_walker_distance"] >= 0.9
@@ -124,7 +125,7 @@ def test_a_walker_walking_into_a_standing_robot_is_not_the_robots_collision():
 
 
 def test_walkers_benchmark_writes_its_table(tmp_path):
-    assert main(["benchmark", "walkers", "--trials", "2", "--workers", "1", "--time-limit", "3",
+    assert main(["benchmark", "walkers", "--trials", "2", "--workers", "2", "--time-limit", "1.5",
                  "--out", str(tmp_path)]) == 0
     md = (tmp_path / "walkers.md").read_text()
     for label in ("| homotopy |", "| homotopy, walker a player (paper) |", "| baseline |", "| nh-orca |"):

@@ -2,6 +2,9 @@
 #   homogame run --preset paper;  homogame benchmark table1 --preset paper ...
 # The homotopy planner sees every other agent as a disk where it is now (not where it will
 # be), the game keeps the candidate of lowest Phi_h + lambda (each against its own
-# references), Pi_top holds only homotopy candidates (no free candidate).
+# references), Pi_top holds only homotopy candidates (no free candidate), and an agent we
+# don't command (scripted, observed only) is a player of the game, with a reference to its
+# YAML goal.
 planner: {others: snapshot}
 homotopy: {selection: potential, free_candidate: false}
+prediction: {mode: player}

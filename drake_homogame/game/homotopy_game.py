@@ -80,7 +80,7 @@ def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
 
 
 def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
-                    obstacles=None, retry: bool = True):
+                    obstacles=None, retry: bool = True, patient: bool = False):
     """One candidate from start to end, a lane's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
     references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
@@ -92,10 +92,11 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
         ocp = ocp.distance_variant
     refs = candidate_references(x, paths, control)
     warm = shifted_guess(*cached[:2], x, cached[2], control.dt) if cached is not None else None
-    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry)
+    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient)
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
+INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 
 
@@ -282,9 +283,10 @@ class HomotopyGame:
             if classes[k] is None:
                 classes[k] = self.realized_class(sol.states, x_all, seen)
                 penalties[k] += switching_penalty(classes[k], previous_class, available, lam)
-            if by_arrival:
-                return float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol))) + penalties[k]
-            return sol.cost + penalties[k]
+            if by_arrival:  # keeping clear of the predicted agents first (the soft rows' intrusion)
+                return (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol)))
+                        + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
+            return sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
 
         def cannot_win(n, earlier):
             """Its penalty plus the score's lower bound is at least the best score before it."""
@@ -294,12 +296,12 @@ class HomotopyGame:
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
-        if not any(r is not None and r.success for r in results):
-            # every candidate failed: those warm-started are solved again from their
-            # references before the tick falls back, as the baseline game does
+        if s.homotopy.retry_failed and not any(r is not None and r.success for r in results):
+            # every candidate failed: those warm-started are solved again from their references,
+            # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
             again = [n for n, (r, t) in enumerate(zip(results, tasks)) if r is not None and t[3] is not None]
-            redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:] for n in again],
-                                              solve_candidate)
+            redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:8] + (True,)
+                                               for n in again], solve_candidate)
             for n, r in zip(again, redo):
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r

@@ -171,21 +171,25 @@ def success_tick(solution: OcpSolution) -> TickResult:
 
 def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
                          warm: Optional[tuple], steps: tuple = (),
-                         obstacles: Optional[np.ndarray] = None, retry: bool = True) -> OcpSolution:
+                         obstacles: Optional[np.ndarray] = None, retry: bool = True,
+                         patient: bool = False) -> OcpSolution:
     """``ocp.solve`` from the warm start (None: from the references); a failed warm-started
     solve is retried once from the references (the shifted plan can lead the solver astray).
     Every game handles failures this way. ``steps`` ((max_steps,), SQP-RTI) applies to the
     warm-started solve only; ``obstacles``: the predicted agents' positions; ``retry`` False:
-    no retry (the homotopy game retries its candidates itself, when all failed). If both fail,
+    no retry (the homotopy game retries its candidates itself, when all failed). A retry is
+    ``patient`` (SQP-RTI: more steps, no giving up; ``patient`` True: this solve too). If both fail,
     the warm-started iterate is kept (SQP-RTI continues from it at the next tick); the solve
     times add up."""
     kw = {} if obstacles is None else {"obstacles": obstacles}
     if warm is None:
-        return ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references), **kw)
+        return ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references),
+                         **kw, **({"patient": True} if patient else {}))
     solution = ocp.solve(x_init, references, *warm, *steps, **kw)
     if solution.success or not retry:
         return solution
-    retry = ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references), **kw)
+    retry = ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references), **kw,
+                      patient=True)
     kept = retry if retry.success else solution
     return dc.replace(kept, solve_time=retry.solve_time + solution.solve_time)
 

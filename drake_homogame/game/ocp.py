@@ -52,6 +52,7 @@ class OcpSolution:
     commands: np.ndarray
     solve_time: float
     solver: str
+    intrusion: float = 0.0   # how far [m] the plan comes inside its margin from a predicted agent
 
 
 def _is_identity(m: np.ndarray) -> bool:
@@ -208,13 +209,24 @@ def _obstacle_callback(horizon: int, kind: str, obstacle: np.ndarray, tau_i: np.
     return _numpy_constraint(value_and_jacobian, T, 2 * T, rows, cols), rows, cols
 
 
+def obstacle_intrusion(states: np.ndarray, obstacles, margins) -> float:
+    """How far [m] the planned positions (N, T+1, 3) come inside ``margins`` (N, O, T) of the
+    predicted agents' positions (O, T+1, 2) at k = 1..T (0: nowhere)."""
+    if obstacles is None or not len(obstacles):
+        return 0.0
+    d = np.linalg.norm(states[:, None, 1:, :2] - np.asarray(obstacles)[None, :, 1:], axis=-1)
+    return float(np.max(margins - d, initial=0.0))
+
+
 def obstacle_margins(x_init: np.ndarray, obstacles: np.ndarray, margin: np.ndarray,
                      ramp: np.ndarray) -> np.ndarray:
     """(N, O, T) distance each agent keeps from each predicted agent at k = 1..T: ``margin``
-    (T,), or, for an agent already closer, ramping back from the current distance
-    (as ``coupling_margins``)."""
-    d0 = np.linalg.norm(x_init[:, None, :2] - obstacles[None, :, 0], axis=-1)        # (N, O)
-    return np.minimum(margin[None, None, :], np.maximum(d0 - 0.02, 0.0)[..., None] + ramp)
+    (T,), or where that cannot be had, no less than the agent standing still would keep from
+    it at step k, plus ``ramp`` (what moving away at top speed gains): a predicted agent that
+    walks at a robot does not make its OCP infeasible (the robot gets out of the way as well
+    as it can) and one already closer than the margin is let go of gradually."""
+    d_stay = np.linalg.norm(x_init[:, None, None, :2] - obstacles[None, :, 1:], axis=-1)  # (N, O, T)
+    return np.minimum(margin[None, None, :], np.maximum(d_stay - 0.02, 0.0) + ramp)
 
 
 def agent_cost(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
@@ -329,7 +341,9 @@ class PotentialGameOcp:
 
         # Predicted agents (not players): their positions at k = 1..T are data, updated in
         # place each solve; every agent keeps the distance margin from them (growing along
-        # the horizon), and with g_h also its homotopy constraint against them.
+        # the horizon), and with g_h also its homotopy constraint against them. Hard here
+        # (slack variables made SNOPT several times slower), feasible by their margins
+        # (``obstacle_margins``: no less than standing still keeps); soft in SQP-RTI.
         self.num_obstacles = O = obstacles
         self._obstacles = np.zeros((O, T, 2))
         self._obstacle_margin = (np.full(T, game.min_distance) if obstacle_margin is None
@@ -378,7 +392,7 @@ class PotentialGameOcp:
             return
         obstacles = np.asarray(obstacles, float)
         self._obstacles[:] = obstacles[:, 1:]
-        margins = obstacle_margins(x_init, obstacles, self._obstacle_margin, self._ramp)
+        margins = self._current_obstacle_margins = obstacle_margins(x_init, obstacles, self._obstacle_margin, self._ramp)
         self._obstacle_h_margin[:] = np.minimum(self._full_margin, margins) if self.coupling == "homotopy" else 0.0
         for i, o, kind, b in self._obstacle_bindings:
             if kind == "distance":
@@ -404,9 +418,10 @@ class PotentialGameOcp:
 
     def solve(self, x_init: np.ndarray, references: np.ndarray,
               initial_states: np.ndarray, initial_commands: np.ndarray,
-              obstacles: np.ndarray | None = None) -> OcpSolution:
+              obstacles: np.ndarray | None = None, patient: bool = False) -> OcpSolution:
         """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2), away from the
-        predicted agents' positions ``obstacles`` (O, T+1, 2)."""
+        predicted agents' positions ``obstacles`` (O, T+1, 2) (``patient``: SQP-RTI's; SNOPT
+        always converges or fails)."""
         self._set_references(np.asarray(x_init, float), np.asarray(references, float))
         self._set_obstacles(np.asarray(x_init, float), obstacles)
         guess = np.zeros(self.prog.num_vars())
@@ -424,9 +439,11 @@ class PotentialGameOcp:
         z = result.GetSolution()
         states, commands = z[self._x_index], z[self._u_index]
         ok = bool(result.is_success()) and bool(np.all(np.isfinite(z)))
-        return OcpSolution(ok, int(result.get_solution_result()),
-                           float(result.get_optimal_cost()) if ok else np.inf,
-                           states, commands, elapsed, self.solver_name)
+        cost = float(result.get_optimal_cost()) if ok else np.inf
+        intrusion = (obstacle_intrusion(states, obstacles, self._current_obstacle_margins)
+                     if self.num_obstacles else 0.0)
+        return OcpSolution(ok, int(result.get_solution_result()), float(cost), states, commands,
+                           elapsed, self.solver_name, intrusion)
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
         """Joint initial guess from the references (see :func:`guess_from_references`)."""

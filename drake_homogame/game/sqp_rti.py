@@ -19,6 +19,11 @@ against 100/100 with 250. Where the difference matters, a failed tick replaying 
 plan open loop, ``mpc.fallback_tick`` rolls the plan out and brakes instead when it would
 bring robots together.
 
+Rows against predicted agents (walkers; ``obstacle_values``) are soft: their slacks are
+penalized like the others', but the check after a step is on the players' rows only (a walker
+can make its rows infeasible; the plan then keeps as far from it as the QP can), and the
+solution reports how far it intrudes (``OcpSolution.intrusion``).
+
 Constraint screening: a coupling row already satisfied by more than
 ``game.rti_screen_distance`` metres at the linearization point is left out of the QP (at
 N = 6 half the hyperplane rows are inactive by more than 1 m); the nonlinear check after the
@@ -52,9 +57,11 @@ from scipy import sparse
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
 from ..dynamics import unicycle_step_with_jacobians
 from .ocp import (COUPLINGS, OcpSolution, coupling_margins, distance_constraint_values,
-                  guess_from_references, homotopy_constraint_values, obstacle_margins, potential)
+                  guess_from_references, homotopy_constraint_values, obstacle_intrusion,
+                  obstacle_margins, potential)
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
+PATIENT_STEPS = 3  # a patient solve (the retry before a fallback) takes this many times the steps
 
 
 class SqpRtiOcp:
@@ -326,32 +333,27 @@ class SqpRtiOcp:
             c[h], ji[h], bound[h] = g, dgi, 0.0
         return c, ji, bound
 
-    def violation(self, X: np.ndarray, references: np.ndarray, margins, obstacles=None,
-                  obstacle_margins=None) -> float:
-        """Largest violation of the nonlinear coupling constraints."""
-        values = self.coupling_values(X, references, np.asarray(margins, float))
-        obs = (self.obstacle_values(X, references, obstacles, obstacle_margins)
-               if self.obstacle_rows else None)
-        return self._worst_violation((values, obs))
+    def violation(self, X: np.ndarray, references: np.ndarray, margins) -> float:
+        """Largest violation of the players' nonlinear coupling constraints."""
+        return self._worst_violation((self.coupling_values(X, references, np.asarray(margins, float)), None))
 
     def _worst_violation(self, values: tuple) -> float:
-        (c, _, _, bound), obs = values
+        """The largest violation of the players' coupling rows (the check a step must pass);
+        the rows against predicted agents are soft (``obstacle_values``, ``intrusion``)."""
+        (c, _, _, bound), _ = values
         v = (bound - c) if self.coupling == "distance" else (c - bound)
-        worst = float(np.max(v, initial=0.0))
-        if obs is not None:
-            co, _, bo = obs
-            vo = np.where(self._obs_distance[:, None], bo - co, co - bo)
-            worst = max(worst, float(np.max(vo, initial=0.0)))
-        return worst
+        return float(np.max(v, initial=0.0))
 
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
               initial_commands: np.ndarray, max_steps: int | None = None,
-              obstacles: np.ndarray | None = None) -> OcpSolution:
+              obstacles: np.ndarray | None = None, patient: bool = False) -> OcpSolution:
         """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess,
-        away from the predicted agents' positions ``obstacles`` (O, T+1, 2). The solution
-        holds the last iterate even when the candidate fails (``success`` False): the homotopy
-        game continues from it at the next tick."""
+        away from the predicted agents' positions ``obstacles`` (O, T+1, 2). ``patient``: the
+        retry of a tick that would otherwise fall back: PATIENT_STEPS times the steps, and no
+        giving up on a slowly contracting violation (robots jammed at their margins need more
+        than a few steps). The solution holds the last iterate even when the candidate fails
+        (``success`` False): the homotopy game continues from it at the next tick."""
         start = time.perf_counter()
         x_init = np.asarray(x_init, float)
         references = np.asarray(references, float)
@@ -364,6 +366,8 @@ class SqpRtiOcp:
             self._obs_margins = obstacle_margins(x_init, self._obs, self._obstacle_margin, self._ramp)
         violation = np.inf
         steps = max(1, self.game.rti_iterations if max_steps is None else max_steps)
+        if patient:
+            steps *= PATIENT_STEPS
         values = None  # the coupling values at Xb, when the check after a step computed them
         for step in range(steps):
             self.last_steps = step + 1  # QP steps of the last solve (diagnostics and tests)
@@ -377,14 +381,16 @@ class SqpRtiOcp:
                 previous, violation = violation, self._worst_violation(values)
                 if self.game.rti_early_exit and violation <= self.game.rti_violation_tolerance:
                     break  # the nonlinear check passes: no further step this tick
-                if self.game.rti_early_exit and (violation > self.game.rti_min_contraction * previous
-                                                 or violation > self.game.rti_give_up_violation):
+                if self.game.rti_early_exit and not patient and (
+                        violation > self.game.rti_min_contraction * previous
+                        or violation > self.game.rti_give_up_violation):
                     break  # not converging fast enough to pass this tick: give up the candidate
         self.last_violation = violation  # after the last checked step (inf: none checked)
         elapsed = time.perf_counter() - start
         ok = status in STATUS_SOLVED and violation <= self.game.rti_violation_tolerance
         cost = (potential(Xb, Ub, references, self.weights) if ok else np.inf)
-        return OcpSolution(ok, 0 if ok else -2, float(cost), Xb, Ub, elapsed, self.solver_name)
+        intrusion = (obstacle_intrusion(Xb, self._obs, self._obs_margins) if self.obstacle_rows else 0.0)
+        return OcpSolution(ok, 0 if ok else -2, float(cost), Xb, Ub, elapsed, self.solver_name, intrusion)
 
     def _values(self, X, references, margins):
         """(coupling_values, obstacle_values or None) at X for this solve."""

@@ -317,8 +317,11 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
     """Pi_valid^i: agent i's class-representative paths, shortest first (points ``step`` apart)."""
     positions = np.asarray(positions, dtype=float)
     goal = np.asarray(goal, dtype=float)
-    graph = build_agent_graph(i, positions, goal, params)
     others = tuple(j for j in range(len(positions)) if j != i)
+    if np.hypot(*(goal - positions[i])) < 1e-9:  # at its goal (a standing player): one class, staying
+        point = _readonly(goal[None])
+        return [HomotopyPath(i, others, (0,) * len(others), point, _readonly(np.vstack([goal, goal])), 0.0)]
+    graph = build_agent_graph(i, positions, goal, params)
     centers = positions[list(others)]
     classes = {}
     for _, node_ids in _class_search(graph, centers, params.max_path_edges).items():
