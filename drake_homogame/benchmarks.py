@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from .config import Scenario
-from .homotopy import homotopy_plan
+from .homotopy import homotopy_plan, predicted_encounters
 from .scenarios import along_straight_lines, random_agents
 
 
@@ -59,23 +59,34 @@ def rich_configuration(num_agents: int, seed: int, scenario: Scenario):
 
 
 def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -> dict:
-    """Planner (Algorithm 1) and prefilter (Algorithm 2) time per planning call."""
+    """Planner (Algorithm 1, with the encounter points of ``planner.others: predicted``) and
+    prefilter (Algorithm 2) time per planning call."""
     s = scenario or Scenario()
     step = s.control.v_ref * s.control.dt
     out = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
            "python": platform.python_version(), "trials": trials, "rows": []}
-    warm_pos, warm_goals = planning_configuration(3, 0)
-    homotopy_plan(warm_pos, warm_goals, s.planner, s.prefilter, step, s.control.dt)
+
+    def plan(pos, goals):
+        """What the planner system runs: with planner.others: predicted, the encounter points
+        first (the others straight to their goals), counted in the planner's time."""
+        t0 = time.perf_counter()
+        seen = (predicted_encounters(pos, goals, None, s.control) if s.planner.others == "predicted"
+                else None)
+        t1 = time.perf_counter()
+        result = homotopy_plan(pos, goals, s.planner, s.prefilter, step, s.control.dt, seen=seen)
+        return result, 1e3 * (t1 - t0)
+
+    plan(*planning_configuration(3, 0))
     for n in agent_counts:
         planner, prefilter, total, valid = [], [], [], []
         for trial in range(trials):
             pos, goals = planning_configuration(n, trial)
             t0 = time.perf_counter()
-            plan = homotopy_plan(pos, goals, s.planner, s.prefilter, step, s.control.dt)
+            result, encounters_ms = plan(pos, goals)
             total.append(1e3 * (time.perf_counter() - t0))
-            planner.append(plan.planner_ms)
-            prefilter.append(plan.prefilter_ms)
-            valid.append(plan.num_valid)
+            planner.append(result.planner_ms + encounters_ms)
+            prefilter.append(result.prefilter_ms)
+            valid.append(result.num_valid)
         out["rows"].append({"agents": n, "planner_ms": _stats(planner),
                             "prefilter_ms": _stats(prefilter), "total_ms": _stats(total),
                             "num_valid": _stats(valid)})

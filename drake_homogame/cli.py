@@ -281,7 +281,7 @@ def cmd_benchmark(args) -> int:
         from .config import Scenario, apply_overrides
         from .scenarios import random_agents
         apply_overrides(Scenario(agents=random_agents(3, 0)), assignments)
-    if args.which in ("table1", "stress", "irrational", "walkers", "ablations") and args.solver:
+    if args.which in ("table1", "stress", "irrational", "walkers", "ablations", "congestion") and args.solver:
         common["solver"] = args.solver
     if args.which == "table1":
         r = evaluation.run_table1(args.trials, args.agents[0], out, controllers=args.controllers,
@@ -416,11 +416,12 @@ def build_parser() -> argparse.ArgumentParser:
     pr = sub.add_parser("paired", help="compare two benchmark sweeps on the seeds both ran (e.g. SNOPT vs SQP-RTI)")
     pr.add_argument("a", help="folder of the reference sweep (its results.jsonl)")
     pr.add_argument("b", help="folder of the sweep compared against it")
-    pr.add_argument("--controller", choices=CONTROLLERS, default="homotopy",
-                    help="the controller compared (in A; default homotopy)")
-    pr.add_argument("--against", choices=CONTROLLERS, metavar="CONTROLLER_B",
-                    help="B's controller, if not the same: e.g. paired DIR DIR --controller "
-                         "baseline --against homotopy compares two controllers of one sweep")
+    pr.add_argument("--controller", default="homotopy",
+                    help="the controller compared (in A; default homotopy), or in a sweep of "
+                         "variants (congestion, walkers, ablations) a variant's label, e.g. paper")
+    pr.add_argument("--against", metavar="CONTROLLER_B",
+                    help="B's controller or variant, if not the same: e.g. paired DIR DIR "
+                         "--controller baseline --against homotopy compares two of one sweep")
     pr.set_defaults(func=cmd_paired)
 
     bp = sub.add_parser("bench-planner", help="time the homotopy planner and prefilter on seeded random scenarios")

@@ -838,13 +838,14 @@ def paired_comparison(dir_a: Path, dir_b: Path, controller: str = "homotopy",
     """Markdown: B against A on the seeds both ran (``controller`` in A, ``controller_b``,
     default the same, in B: the folders may be one sweep), path length and completion time
     over the agents of runs both finished (the fair way to compare modes that time out
-    differently), mean inter-agent distance over those runs."""
+    differently), mean inter-agent distance over those runs. In a sweep of variants
+    (congestion, walkers, ablations) a name is a variant's label ("paper", "homotopy")."""
     controller_b = controller_b or controller
 
     def runs(d, name):
         out = {}
         for r in load_results(Path(d) / "results.jsonl").values():
-            if r.get("status") == "ok" and r["job"]["controller"] == name:
+            if r.get("status") == "ok" and (r["job"].get("variant") or r["job"]["controller"]) == name:
                 out[(r["job"].get("agents"), r["job"]["seed"])] = r["metrics"]
         return out
 

@@ -117,6 +117,24 @@ def test_paired_comparison_uses_only_runs_both_sweeps_finished(tmp_path):
     assert "| completion_time [s] | 12.000 | 13.200 | +10.0 % | +1.200 |" in md
 
 
+def test_paired_comparison_tells_variants_of_one_controller_apart(tmp_path):
+    import json
+
+    from drake_homogame.evaluation import paired_comparison
+
+    with open(tmp_path / "results.jsonl", "w") as f:
+        for variant, t in (("homotopy", 10.0), ("paper", 13.0), ("baseline", 11.0)):
+            agents = [{"name": "R1", "scripted": False, "reached": True, "completion_time": t,
+                       "path_length": 5.0}]
+            job = {"controller": "baseline" if variant == "baseline" else "homotopy",
+                   "variant": variant, "agents": 3, "seed": 0}
+            f.write(json.dumps({"key": variant, "status": "ok", "job": job,
+                                "metrics": {"success": True, "collisions": 0, "agents": agents}}) + "\n")
+    md = paired_comparison(tmp_path, tmp_path, "baseline", "paper")
+    assert "| completion_time [s] | 11.000 | 13.000 | +18.2 % | +2.000 |" in md
+    assert "| completion_time [s] | 11.000 | 10.000 |" in paired_comparison(tmp_path, tmp_path, "baseline", "homotopy")
+
+
 def test_congestion_writes_table1_per_n_paired_with_the_baseline_and_the_curve(tmp_path):
     assert main(["benchmark", "congestion", "--agents", "3", "4", "--trials", "2", "1", "--workers", "2",
                  "--time-limit", "2", "--out", str(tmp_path)]) == 0

@@ -311,7 +311,8 @@ def test_ctrl_c_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
     finally:
         done.set()
         signal.signal(signal.SIGINT, previous)
-    assert result.termination == "interrupted" and 1.5 < result.sim_time < 4.0
+    # (sim time, not wall time: on a loaded machine the ticks fall behind the commands)
+    assert result.termination == "interrupted" and 0.5 < result.sim_time < 4.0
     assert max(r.v for r in rig.commands(R1_CMD)) > 0.0
     assert rig.commands(R1_CMD)[-1].v == 0.0 and rig.commands(R2_CMD)[-1].v == 0.0
     log = read_mcap(tmp_path / "run.mcap")

@@ -1,12 +1,13 @@
 """Agents we don't command (issue 16): predicted, not solved for; the walkers benchmark."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from drake_homogame.cli import main
-from drake_homogame.config import load_scenario_text
+from drake_homogame.config import load_scenario, load_scenario_text
 from drake_homogame.diagram import build_diagram, simulate
 from drake_homogame.game import make_ocp
 from drake_homogame.game.homotopy_game import candidate_references
@@ -26,17 +27,8 @@ agents:
 simulation: {time_limit: 25.0}
 """
 
-# A person standing beside the robots' crossing.
-STANDING_PERSON = """
-agents:
-  - {name: R1, start: [-3.5, -0.3, 0.0], goal: [3.0, 0.4]}
-  - {name: R2, start: [1.3, -2.6, 2.0], goal: [-1.6, 2.9]}
-  - name: H
-    start: [0.6, 1.1, 0.0]
-    goal: [0.6, 1.1]
-    scripted: {waypoints: [[0.6, 1.1]], speed: 0.3}
-simulation: {time_limit: 40.0}
-"""
+# A person standing beside the robots' crossing (issue 16).
+STANDING_PERSON = Path(__file__).resolve().parent.parent / "diagrams" / "person_standing_by_crossing.yaml"
 
 
 def _robots_to_walker(result) -> float:
@@ -102,7 +94,7 @@ def test_the_constant_velocity_prediction_of_a_walker_matches_its_motion():
 
 @pytest.mark.parametrize("solver", ["sqp-rti", "snopt"])
 def test_a_person_standing_near_the_crossing_does_not_stop_the_robots(solver):
-    scenario = load_scenario_text(STANDING_PERSON)
+    scenario = load_scenario(STANDING_PERSON)
     scenario.game.solver = solver
     if solver == "snopt":   # a few SNOPT solves a tick: keep the test short (they arrive by ~22 s)
         scenario.prefilter.top_k = 1
