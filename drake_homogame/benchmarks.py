@@ -9,7 +9,8 @@ import time
 import numpy as np
 
 from .config import Scenario
-from .homotopy import homotopy_plan, predicted_encounters
+from .homotopy import plan_for_players
+from .prediction import Roles
 from .scenarios import along_straight_lines, random_agents
 
 
@@ -60,21 +61,18 @@ def rich_configuration(num_agents: int, seed: int, scenario: Scenario):
 
 def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -> dict:
     """Planner (Algorithm 1, with the encounter points of ``planner.others: predicted``) and
-    prefilter (Algorithm 2) time per planning call."""
+    prefilter (Algorithm 2) time per planning call of the planner system."""
     s = scenario or Scenario()
-    step = s.control.v_ref * s.control.dt
     out = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
            "python": platform.python_version(), "trials": trials, "rows": []}
 
     def plan(pos, goals):
-        """What the planner system runs: with planner.others: predicted, the encounter points
-        first (the others straight to their goals), counted in the planner's time."""
+        """What the planner system runs (``plan_for_players``, every agent a player, no plan
+        yet); its encounter points are counted in the planner's time."""
         t0 = time.perf_counter()
-        seen = (predicted_encounters(pos, goals, None, s.control) if s.planner.others == "predicted"
-                else None)
-        t1 = time.perf_counter()
-        result = homotopy_plan(pos, goals, s.planner, s.prefilter, step, s.control.dt, seen=seen)
-        return result, 1e3 * (t1 - t0)
+        roles = Roles(np.arange(len(pos)), np.arange(0), (), len(pos))
+        result = plan_for_players(pos, goals, s, roles, None, np.zeros((len(pos), 2)))
+        return result, 1e3 * (time.perf_counter() - t0) - result.planner_ms - result.prefilter_ms
 
     plan(*planning_configuration(3, 0))
     for n in agent_counts:

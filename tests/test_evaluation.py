@@ -158,3 +158,15 @@ def test_ablations_pair_every_variant_with_the_baseline(tmp_path):
     assert [r["label"] for r in rows] == [v[0] for v in ABLATION_VARIANTS]
     assert all(r["runs"] == 1 for r in rows)
     assert "| paper + predicted planner |" in (tmp_path / "ablations.md").read_text()
+
+
+def test_bench_planner_times_what_the_planner_system_runs(tmp_path):
+    import json
+
+    from drake_homogame.cli import main
+
+    out = tmp_path / "planner.json"
+    assert main(["bench-planner", "--agents", "3", "--trials", "2", "--json", str(out)]) == 0
+    row = json.loads(out.read_text())["rows"][0]
+    assert row["agents"] == 3 and row["num_valid"]["mean"] >= 1
+    assert 0 < row["planner_ms"]["mean"] <= row["total_ms"]["max"]
