@@ -285,6 +285,15 @@ def table1_summary(results: list, controllers, reference: str = "baseline") -> d
     return summary
 
 
+def _robots(metrics: dict) -> list:
+    """The agents of a run the controller commands (not scripted, not observed-only)."""
+    return [a for a in metrics["agents"] if not a["scripted"] and not a.get("observed")]
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{v:+.1f} %"
+
+
 def _fmt(stat, rel=None, digits=2):
     if stat["mean"] is None:
         return "-"
@@ -579,7 +588,7 @@ def walkers_summary(results: list, variants=WALKER_VARIANTS) -> dict:
         runs = [r for r in results if r["job"].get("variant") == label]
         ok = [r for r in runs if r["status"] == "ok"]
         m = [r["metrics"] for r in ok]
-        robots = [a for x in m for a in x["agents"] if not a["scripted"] and not a.get("observed")]
+        robots = [a for x in m for a in _robots(x)]
         per_kind = {}
         for kind_index, kind in enumerate(WALKER_KINDS):
             mk = [r["metrics"] for r in ok if r["job"]["seed"] % len(WALKER_KINDS) == kind_index]
@@ -589,8 +598,7 @@ def walkers_summary(results: list, variants=WALKER_VARIANTS) -> dict:
         summary[label] = {
             "runs": len(runs), "crashes": len(runs) - len(ok),
             "success": sum(x["success"] for x in m),
-            "timeouts": sum(not all(a["reached"] for a in x["agents"] if not a["scripted"] and not a.get("observed"))
-                            for x in m),
+            "timeouts": sum(not all(a["reached"] for a in _robots(x)) for x in m),
             "walker_collisions": sum(x["walker_collisions"] for x in m),
             "robot_caused_collisions": sum(x["robot_caused_collisions"] for x in m),
             "runs_with_collisions": sum(x["collisions"] > 0 for x in m),
@@ -681,16 +689,13 @@ def _paired_rows(results: list, reference: str, variants) -> list:
         seeds = [k for k in sorted(set(mine) & set(ref)) if mine[k]["success"] and ref[k]["success"]]
 
         def agents(m, field):
-            return np.array([a[field] for k in seeds for a in m[k]["agents"]
-                             if not a["scripted"] and not a.get("observed")], float)
+            return np.array([a[field] for k in seeds for a in _robots(m[k])], float)
 
-        finished = [a for m in mine.values() for a in m["agents"]
-                    if not a["scripted"] and not a.get("observed") and a["reached"]]
+        finished = [a for m in mine.values() for a in _robots(m) if a["reached"]]
         row = {"label": label, "runs": len(mine), "success": sum(m["success"] for m in mine.values()),
                "collisions": sum(m["collisions"] for m in mine.values()),
                "collision_runs": sum(m["collisions"] > 0 for m in mine.values()),
-               "timeouts": sum(not all(a["reached"] for a in m["agents"] if not a["scripted"] and not a.get("observed"))
-                               for m in mine.values()),
+               "timeouts": sum(not all(a["reached"] for a in _robots(m)) for m in mine.values()),
                "failure_ticks": sum(m["solver_failures"] for m in mine.values()), "paired": len(seeds),
                "all_completion_time": _mean_std(a["completion_time"] for a in finished),
                "all_completion_times": [a["completion_time"] for a in finished],
@@ -709,9 +714,6 @@ def _paired_rows(results: list, reference: str, variants) -> list:
 
 
 def ablations_markdown(rows: list, trials: int, agents: int, reference: str = "baseline") -> str:
-    def pct(v):
-        return "-" if v is None else f"{v:+.1f} %"
-
     lines = [f"Ablations: {trials} seeded crossings of {agents} robots; paired against the {reference} "
              "game on the seeds both finished", "",
              "| variant | success | collisions | failure ticks | completion time [s] (vs baseline) | "
@@ -719,7 +721,7 @@ def ablations_markdown(rows: list, trials: int, agents: int, reference: str = "b
              "|---|---|---|---|---|---|---|"]
     for r in rows:
         def val(field):
-            return "-" if r[field] is None else f"{r[field]:.2f} ({pct(r[field + '_%'])})"
+            return "-" if r[field] is None else f"{r[field]:.2f} ({_pct(r[field + '_%'])})"
         lines.append(f"| {r['label']} | {r['success']}/{r['runs']} | {r['collisions']} | {r['failure_ticks']} | "
                      f"{val('completion_time')} | {val('path_length')} | {val('mean_distance')} |")
     return "\n".join(lines) + "\n"
@@ -763,12 +765,10 @@ def congestion_markdown(per_n: dict, trials: dict) -> str:
                   "min / mean inter-agent distance [m] | paired: completion time | path length | "
                   "mean inter-agent distance |", "|---|---|---|---|---|---|---|---|---|---|"]
         for r in rows:
-            def pct(v):
-                return "-" if v is None else f"{v:+.1f} %"
             lines.append(f"| {r['label']} | {r['success']}/{r['runs']} | {r['collision_runs']} | {r['timeouts']} | "
                          f"{r['failure_ticks']} | {_fmt(r['all_completion_time'])} | "
                          f"{_fmt(r['min_distance_all'])} / {_fmt(r['mean_distance_all'])} | "
-                         f"{pct(r['completion_time_%'])} | {pct(r['path_length_%'])} | {pct(r['mean_distance_%'])} |")
+                         f"{_pct(r['completion_time_%'])} | {_pct(r['path_length_%'])} | {_pct(r['mean_distance_%'])} |")
         lines.append("")
     return "\n".join(lines)
 
