@@ -9,7 +9,7 @@ import time
 import numpy as np
 
 from .config import Scenario
-from .homotopy import plan_for_players
+from .homotopy import plan_all, plan_for_players
 from .prediction import Roles
 from .scenarios import along_straight_lines, random_agents
 
@@ -42,8 +42,6 @@ def rich_configuration(num_agents: int, seed: int, scenario: Scenario):
     lines, redrawn until every two agents are at least 1.2 m apart (the game's 1 m holds at
     the start: every trial starts feasible) and |Pi_valid| >= RICH_VALID[N] (the paper's
     snapshot planner). Returns (positions, goals, Pi_valid per agent)."""
-    from .homotopy import plan_all
-
     rng = np.random.default_rng([seed, 1])
     c = scenario.control
     for attempt in range(1000):
@@ -67,12 +65,9 @@ def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -
            "python": platform.python_version(), "trials": trials, "rows": []}
 
     def plan(pos, goals):
-        """What the planner system runs (``plan_for_players``, every agent a player, no plan
-        yet); its encounter points are counted in the planner's time."""
-        t0 = time.perf_counter()
+        """What the planner system runs: ``plan_for_players``, every agent a player, no plan yet."""
         roles = Roles(np.arange(len(pos)), np.arange(0), (), len(pos))
-        result = plan_for_players(pos, goals, s, roles, None, np.zeros((len(pos), 2)))
-        return result, 1e3 * (time.perf_counter() - t0) - result.planner_ms - result.prefilter_ms
+        return plan_for_players(pos, goals, s, roles, None, np.zeros((len(pos), 2)))
 
     plan(*planning_configuration(3, 0))
     for n in agent_counts:
@@ -80,9 +75,9 @@ def bench_planner(agent_counts, trials: int, scenario: Scenario | None = None) -
         for trial in range(trials):
             pos, goals = planning_configuration(n, trial)
             t0 = time.perf_counter()
-            result, encounters_ms = plan(pos, goals)
+            result = plan(pos, goals)
             total.append(1e3 * (time.perf_counter() - t0))
-            planner.append(result.planner_ms + encounters_ms)
+            planner.append(total[-1] - result.prefilter_ms)  # Algorithm 1 and the encounter points
             prefilter.append(result.prefilter_ms)
             valid.append(result.num_valid)
         out["rows"].append({"agents": n, "planner_ms": _stats(planner),

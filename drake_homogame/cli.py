@@ -405,7 +405,8 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--first-seed", type=int, default=0,
                     help="table1, walkers, ablations: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
     bm.add_argument("--solver", choices=["snopt", "ipopt", "sqp-rti"],
-                    help="table1, stress, irrational, walkers: the games' solver (default: the scenario's, SNOPT)")
+                    help="table1, stress, irrational, walkers, ablations, congestion: the games' solver "
+                         "(default: the scenario's, SQP-RTI)")
     bm.add_argument("--solvers", nargs="+", choices=["snopt", "ipopt", "sqp-rti"], default=["snopt", "sqp-rti"],
                     help="timing: the game solver modes to compare (default snopt sqp-rti)")
     bm.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
