@@ -211,14 +211,15 @@ class _FailsWhenWarm:
 def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_baseline(crossing):
     """When every warm-started solve fails, the homotopy game solves each of those candidates
     again from its references before it falls back: what the baseline game does with its
-    single solve."""
+    single solve. (Selection by Phi_h, so that no candidate is skipped at the first tick and
+    each has a warm start at the second.)"""
     from drake_homogame.game.baseline import BaselineGame
     from drake_homogame.game.mpc import PlanMemory
 
     x, goals = _mid_crossing(crossing, 0.2)
     c = crossing.control
     plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
-    game = HomotopyGame(crossing)
+    game = HomotopyGame(apply_overrides(crossing, ["homotopy.selection=potential"]))
     _, memory, diag = game.step(x, game.initial_memory(), plan)   # real solves: the warm starts
     warm = int(np.sum(np.isfinite([diag[f"cost_{k}"] for k in range(game.slots)])))
     assert warm >= 2

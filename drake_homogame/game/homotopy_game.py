@@ -66,11 +66,25 @@ def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_to
     return out
 
 
-def arrival_lower_bound(x: np.ndarray, goals: np.ndarray, control, limits, goal_tolerance: float) -> float:
-    """A lower bound of the summed ``arrival_times`` of any plan from ``x``: each agent needs at
-    least (distance to the goal - tolerance) / v_max to get there, and otherwise counts T dt."""
-    need = np.maximum(np.hypot(*(goals - x[:, :2]).T) - goal_tolerance, 0.0) / limits.v_max
-    return float(np.sum(np.minimum(need, control.horizon * control.dt)))
+def arrival_lower_bound(x: np.ndarray, paths, goals: np.ndarray, control, limits,
+                        goal_tolerance: float) -> float:
+    """A lower bound of the summed ``arrival_times`` of a candidate (``paths``: its points per
+    agent) from ``x``: an agent that can reach its goal within the horizon needs at least
+    (distance - tolerance) / v_max; one that cannot counts T dt plus what is left of its path
+    after advancing v_max T dt along it, at v_ref. (Sound as long as a plan does not advance
+    along its path faster than v_max, i.e. does not cut the path's corners by much.) So a
+    detour is not solved while the candidates before it reach the goals as soon as its own
+    free flow would."""
+    horizon, reach = control.horizon * control.dt, limits.v_max * control.horizon * control.dt
+    total = 0.0
+    for i, points in enumerate(paths):
+        d = max(float(np.hypot(*(goals[i] - x[i, :2]))) - goal_tolerance, 0.0)
+        if d <= reach:
+            total += d / limits.v_max
+        else:
+            rest = arc_lengths(points)[-1] - path_progress(points, x[i, :2])
+            total += horizon + max(rest - reach, 0.0) / control.v_ref
+    return total
 
 
 def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
@@ -96,8 +110,8 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
-INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
+INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 
 
 class HomotopyGame:
@@ -137,6 +151,7 @@ class HomotopyGame:
             # deadlock watch on the free candidate: where the players were, how long each has
             # stood still short of its goal, how long the free candidate stays out
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
+            "free_applied": (1,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
             "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
             "cache_failed": (S,),
@@ -212,16 +227,18 @@ class HomotopyGame:
                 return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry
         return None, ()
 
-    def _watch(self, x: np.ndarray, m: dict, was_free: bool) -> dict:
-        """The deadlock watch: a player short of its goal that moved less than STALL_SPEED
-        this tick has stood still one dt longer; once one has stood ``homotopy.stall_time``
-        under the free candidate, the free candidate stays out for as long again, so a
+    def _watch(self, x: np.ndarray, m: dict) -> dict:
+        """The deadlock watch: while the free candidate is applied, a player short of its goal
+        that moved less than STALL_SPEED this tick has stood still one dt longer; once one has
+        stood ``homotopy.stall_time``, the free candidate stays out for as long again, so a
         homotopy class breaks the deadlock (the baseline game's own, e.g. in
-        diagrams/symmetric_crossing.yaml)."""
+        diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
+        count, so the free candidate comes back after ``stall_time`` even if no class does."""
         dt, stall = self.scenario.control.dt, self.scenario.homotopy.stall_time
         away = np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+        was_free = m["free_applied"][0] > 0.5
         stalled = np.zeros(len(x))
-        if m["watch_valid"][0] > 0.5:
+        if m["watch_valid"][0] > 0.5 and was_free:
             moved = np.hypot(*(x[:, :2] - m["last_positions"]).T)
             stalled = np.where((moved < STALL_SPEED * dt) & away, m["stalled_for"] + dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
@@ -255,7 +272,7 @@ class HomotopyGame:
         iterates = [None] * S  # last iterates of failed candidates (SQP-RTI retry)
         by_arrival = s.homotopy.selection == "arrival"
         lam = s.homotopy.lambda_time if by_arrival else s.homotopy.lambda_pen
-        watch = self._watch(x, m, previous_class is not None and m["previous_free"][0] > 0.5)
+        watch = self._watch(x, m)
         # solved in this order: the free candidate first (its score bounds the others'), then Pi_top
         order = ([K] if self.free and watch["free_blocked"][0] <= 0 else []) + list(range(len(candidates)))
         tasks = []
@@ -266,9 +283,10 @@ class HomotopyGame:
             tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False))
 
         tol = s.simulation.goal_tolerance
-        # a lower bound of every candidate's score before its penalty: Phi_h >= 0, or the
-        # arrival times' bound
-        floor = arrival_lower_bound(x, self.goals, s.control, s.limits, tol) if by_arrival else 0.0
+        # a lower bound of each candidate's score before its penalty: Phi_h >= 0, or the
+        # arrival times' bound along its paths
+        floor = [arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
+                 if by_arrival and paths[k] is not None else 0.0 for k in range(S)]
 
         # switching between the free candidate and Pi_top costs lam once more, whatever the
         # classes: the two solve different problems, and ties would alternate between them
@@ -289,22 +307,38 @@ class HomotopyGame:
             return sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
 
         def cannot_win(n, earlier):
-            """Its penalty plus the score's lower bound is at least the best score before it."""
+            """Its penalty plus the score's lower bound is at least the best score before it,
+            or (arrival selection) the free candidate solved before it realizes its joint
+            class: one candidate per class."""
+            k = order[n]
             best = min((score(order[j], sol) for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
-            return order[n] != K and penalties[order[n]] + floor >= best
+            if k == K:
+                return False
+            duplicate = (by_arrival and classes[K] is not None and K in order[:n]
+                         and np.array_equal(classes[k], classes[K]))
+            return duplicate or penalties[k] + floor[k] >= best
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
         if s.homotopy.retry_failed and not any(r is not None and r.success for r in results):
-            # every candidate failed: those warm-started are solved again from their references,
-            # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
-            again = [n for n, (r, t) in enumerate(zip(results, tasks)) if r is not None and t[3] is not None]
+            # every candidate failed: those warm-started from a solution are solved again from
+            # their references, patiently (SQP-RTI: more steps), before the tick falls back, as
+            # the baseline does; one that continued from a failed iterate (t[4], SQP-RTI) already
+            # had its patient retry when it first failed, and iterates on across ticks instead
+            again = [n for n, (r, t) in enumerate(zip(results, tasks))
+                     if r is not None and t[3] is not None and not t[4]]
             redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:8] + (True,)
                                                for n in again], solve_candidate)
             for n, r in zip(again, redo):
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r
+        if self.free and K not in order and not any(r is not None and r.success for r in results):
+            # the deadlock watch keeps the free candidate out, but no class is feasible either:
+            # the baseline's own tick rather than a fallback
+            cached, retry = self._cached(m, K, None, cache_age)
+            order.append(K)
+            results.append(solve_candidate(self.ocp, s.control, x, paths[K], cached, retry, True, obstacles))
         game_time = time.perf_counter() - start
         for k, sol in zip(order, results):
             if sol is None:
@@ -328,7 +362,7 @@ class HomotopyGame:
         if feasible == 0:
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
                                  s.game.replay_tolerance, self._driven, obstacles)
-            m_new = dict(m, **tick.memory.as_arrays(), **watch)
+            m_new = dict(m, **tick.memory.as_arrays(), **watch, free_applied=[0.0])
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's
                 m_new.update(self._cache(classes, solutions, iterates))
@@ -347,6 +381,7 @@ class HomotopyGame:
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
             previous_free=[float(best == K)], **watch,
+            free_applied=[float(best == K and watch["free_blocked"][0] <= 0)],
             **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best),
