@@ -307,17 +307,12 @@ class HomotopyGame:
             return sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
 
         def cannot_win(n, earlier):
-            """Its penalty plus the score's lower bound is at least the best score before it,
-            or (arrival selection) the free candidate solved before it realizes its joint
-            class: one candidate per class."""
-            k = order[n]
+            """Its penalty plus its score's lower bound is at least the best score before it.
+            (A candidate of the class the free candidate realizes is still solved: tracking the
+            planner's path around the others can reach the goals sooner than the straight line.)"""
             best = min((score(order[j], sol) for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
-            if k == K:
-                return False
-            duplicate = (by_arrival and classes[K] is not None and K in order[:n]
-                         and np.array_equal(classes[k], classes[K]))
-            return duplicate or penalties[k] + floor[k] >= best
+            return order[n] != K and penalties[order[n]] + floor[order[n]] >= best
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
