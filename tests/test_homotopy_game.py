@@ -236,3 +236,76 @@ def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_bas
     memory = PlanMemory(True, 0, X0 + 0.3, U0)
     command, _, diag = baseline.step(x, baseline._packer.pack(**memory.as_arrays()))
     assert base_stub.calls == ["warm", "references"] and diag["solved"] == 1.0
+
+
+def test_a_candidate_left_unsolved_could_not_have_won(crossing):
+    """Our selection solves the free candidate first and skips a Pi_top candidate whose
+    penalty plus arrival bound along its own paths is at least the best score: solved alone,
+    every skipped candidate scores no better than the one applied."""
+    from drake_homogame.game.homotopy_game import (INTRUSION_SECONDS, SKIPPED, arrival_times,
+                                                   solve_candidate)
+
+    c, checked = crossing.control, 0
+    for fraction in (0.0, 0.2, 0.3):
+        x, goals = _mid_crossing(crossing, fraction)
+        plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+        game = HomotopyGame(crossing)
+        _, _, diag = game.step(x, game.initial_memory(), plan)
+        assert diag["solved"] == 1.0
+        best = min(diag[f"cost_{k}"] for k in range(game.slots))
+        for k in range(len(plan.top[:game.K])):
+            if diag[f"status_{k}"] != SKIPPED:
+                continue
+            paths = [p.points for p in plan.top[k].paths]
+            sol = solve_candidate(game.ocp, c, x, paths, None, ())
+            if sol.success:
+                checked += 1
+                score = (np.sum(arrival_times(sol.states, paths, game.goals, c,
+                                              crossing.simulation.goal_tolerance))
+                         + diag[f"penalty_{k}"] + INTRUSION_SECONDS * sol.intrusion)
+                assert score >= best
+    assert checked >= 1  # the rule did skip a candidate that can be solved
+
+
+class _FailsUnlessFree:
+    """A stand-in OCP: every homotopy candidate's solve fails; its ``distance_variant`` (the
+    free candidate's) is the real one."""
+
+    def __init__(self, ocp):
+        self.ocp, self.distance_variant, self.calls = ocp, ocp.distance_variant, 0
+
+    def guess_from_references(self, x, refs):
+        return self.ocp.guess_from_references(x, refs)
+
+    def solve(self, x, refs, X0, U0, *steps, **kw):
+        from drake_homogame.game.ocp import OcpSolution
+
+        self.calls += 1
+        return OcpSolution(False, -2, np.inf, X0, U0, 0.001, "stub")
+
+
+def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasible(crossing):
+    """The deadlock watch keeps the free candidate (the baseline's tick) out for stall_time so
+    a homotopy class can break a jam; if no class is feasible the tick is the free candidate's,
+    not a fallback, and ticks not under the free candidate do not count towards a new stall
+    (before, the free candidate could stay out for good while every class failed)."""
+    x, goals = _mid_crossing(crossing, 0.1)
+    c = crossing.control
+    plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    game = HomotopyGame(crossing)
+    _, memory, _ = game.step(x, game.initial_memory(), plan)
+    m = game._packer.unpack(memory)
+    m.update(free_blocked=[crossing.homotopy.stall_time], free_applied=[0.0],
+             stalled_for=np.full(game.num_players, crossing.homotopy.stall_time))
+    stub = _FailsUnlessFree(game.ocp)
+    game.solver.ocp = stub
+    _, memory, diag = game.step(x, game._packer.pack(**m), plan)
+    assert stub.calls >= 1  # the classes were tried
+    assert diag["solved"] == 1.0 and diag["failures"] == 0.0 and diag["selected"] == game.K
+    m = game._packer.unpack(memory)
+    assert m["free_blocked"][0] > 0 and m["free_applied"][0] == 0.0  # still out, and not counting
+    # while out, standing still does not add up: the free candidate comes back after stall_time
+    for _ in range(int(round(crossing.homotopy.stall_time / c.dt)) + 1):
+        _, memory, diag = game.step(x, memory, plan)
+    m = game._packer.unpack(memory)
+    assert m["free_blocked"][0] == 0.0 and m["free_applied"][0] == 1.0

@@ -316,24 +316,27 @@ class HomotopyGame:
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
-        if s.homotopy.retry_failed and not any(r is not None and r.success for r in results):
-            # every candidate failed: those warm-started from a solution are solved again from
-            # their references, patiently (SQP-RTI: more steps), before the tick falls back, as
-            # the baseline does; one that continued from a failed iterate (t[4], SQP-RTI) already
-            # had its patient retry when it first failed, and iterates on across ticks instead
+
+        def none_succeeded():
+            return not any(r is not None and r.success for r in results)
+
+        if self.free and K not in order and none_succeeded():
+            # the deadlock watch keeps the free candidate out, but no class is feasible: the
+            # baseline's own tick (with its retry) rather than a fallback
+            cached, retry = self._cached(m, K, None, cache_age)
+            order.append(K)
+            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True))
+            results.append(solve_candidate(self.ocp, *tasks[-1]))
+        if s.homotopy.retry_failed and none_succeeded():
+            # every candidate failed: those warm-started are solved again from their references,
+            # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
             again = [n for n, (r, t) in enumerate(zip(results, tasks))
-                     if r is not None and t[3] is not None and not t[4]]
-            redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:8] + (True,)
+                     if r is not None and t[3] is not None and not t[7]]
+            redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:7] + (False, True)
                                                for n in again], solve_candidate)
             for n, r in zip(again, redo):
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r
-        if self.free and K not in order and not any(r is not None and r.success for r in results):
-            # the deadlock watch keeps the free candidate out, but no class is feasible either:
-            # the baseline's own tick rather than a fallback
-            cached, retry = self._cached(m, K, None, cache_age)
-            order.append(K)
-            results.append(solve_candidate(self.ocp, s.control, x, paths[K], cached, retry, True, obstacles))
         game_time = time.perf_counter() - start
         for k, sol in zip(order, results):
             if sol is None:
