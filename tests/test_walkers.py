@@ -97,7 +97,7 @@ def test_a_person_standing_near_the_crossing_does_not_stop_the_robots(solver):
     scenario = load_scenario(STANDING_PERSON)
     scenario.game.solver = solver
     if solver == "snopt":   # a few SNOPT solves a tick: keep the test short (they arrive by ~22 s)
-        scenario.prefilter.top_k = 1
+        scenario.prefilter.top_k = 2  # K = 1: the one class offered beside the person is infeasible
         scenario.simulation.time_limit = 26.0
     m = compute_metrics(simulate(scenario))
     assert m["success"], [a["reached"] for a in m["agents"]]

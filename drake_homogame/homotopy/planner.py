@@ -42,7 +42,7 @@ import math
 from typing import Sequence
 
 import numpy as np
-from scipy.interpolate import BSpline, splprep
+from scipy.interpolate import splev, splprep
 
 from ..config import PlannerConfig
 from ..references import arc_lengths, points_at_arc_length
@@ -247,8 +247,7 @@ def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigma: f
                          s=len(dense) * sigma ** 2, quiet=2)
     except Exception:
         return None
-    knots, coeffs, degree = tck
-    curve = BSpline(knots, np.asarray(coeffs).T, degree)(np.linspace(0.0, 1.0, int(2 * length / step) + 2))
+    curve = np.array(splev(np.linspace(0.0, 1.0, int(2 * length / step) + 2), tck)).T
     curve[0], curve[-1] = polyline[0], polyline[-1]
     return _discretize(curve, step)
 
