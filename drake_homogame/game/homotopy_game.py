@@ -110,8 +110,8 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
-STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
+STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 
 
 class HomotopyGame:
@@ -149,7 +149,8 @@ class HomotopyGame:
             **PlanMemory.shapes(P, T),
             "has_previous": (1,), "previous_class": (P, C), "previous_free": (1,),
             # deadlock watch on the free candidate: where the players were, how long each has
-            # stood still short of its goal, how long the free candidate stays out
+            # stood still short of its goal, how long the free candidate stays out, and whether
+            # it was applied as a candidate at the last tick
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
             "free_applied": (1,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
