@@ -48,6 +48,11 @@ def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | 
     return n * lambda_pen
 
 
+def path_left(points: np.ndarray, position: np.ndarray) -> float:
+    """Arc length [m] of a candidate path (its points) beyond ``position``'s progress along it."""
+    return float(arc_lengths(points)[-1] - path_progress(points, position))
+
+
 def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_tolerance: float) -> np.ndarray:
     """Estimated arrival time [s] per agent of a solved candidate (``homotopy.selection:
     arrival``): the first step k of the plan (N, T+1, 3) within ``goal_tolerance`` of the goal,
@@ -61,8 +66,7 @@ def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_to
         if at_goal.size:
             out[i] = at_goal[0] * dt
         else:
-            rest = arc_lengths(points)[-1] - path_progress(points, X[-1, :2])
-            out[i] = T * dt + max(rest, 0.0) / control.v_ref
+            out[i] = T * dt + max(path_left(points, X[-1, :2]), 0.0) / control.v_ref
     return out
 
 
@@ -82,8 +86,7 @@ def arrival_lower_bound(x: np.ndarray, paths, goals: np.ndarray, control, limits
         if d <= reach:
             total += d / limits.v_max
         else:
-            rest = arc_lengths(points)[-1] - path_progress(points, x[i, :2])
-            total += horizon + max(rest - reach, 0.0) / control.v_ref
+            total += horizon + max(path_left(points, x[i, :2]) - reach, 0.0) / control.v_ref
     return total
 
 
@@ -284,10 +287,6 @@ class HomotopyGame:
             tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False))
 
         tol = s.simulation.goal_tolerance
-        # a lower bound of each candidate's score before its penalty: Phi_h >= 0, or the
-        # arrival times' bound along its paths
-        floor = [arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
-                 if by_arrival and paths[k] is not None else 0.0 for k in range(S)]
 
         # switching between the free candidate and Pi_top costs lam once more, whatever the
         # classes: the two solve different problems, and ties would alternate between them
@@ -308,12 +307,18 @@ class HomotopyGame:
             return sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
 
         def cannot_win(n, earlier):
-            """Its penalty plus its score's lower bound is at least the best score before it.
-            (A candidate of the class the free candidate realizes is still solved: tracking the
-            planner's path around the others can reach the goals sooner than the straight line.)"""
+            """Its penalty plus its score's lower bound (Phi_h >= 0, or the arrival times'
+            bound along its paths) is at least the best score before it. (A candidate of the
+            class the free candidate realizes is still solved: tracking the planner's path
+            around the others can reach the goals sooner than the straight line.)"""
+            k = order[n]
+            if k == K:
+                return False
             best = min((score(order[j], sol) for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
-            return order[n] != K and penalties[order[n]] + floor[order[n]] >= best
+            floor = (arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
+                     if by_arrival else 0.0)
+            return penalties[k] + floor >= best
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)
@@ -331,6 +336,7 @@ class HomotopyGame:
         if s.homotopy.retry_failed and none_succeeded():
             # every candidate failed: those warm-started are solved again from their references,
             # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
+            # (not one solved with its own retry, t[7]: the free candidate's just above)
             again = [n for n, (r, t) in enumerate(zip(results, tasks))
                      if r is not None and t[3] is not None and not t[7]]
             redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:7] + (False, True)
