@@ -14,24 +14,11 @@ import signal
 import sys
 from pathlib import Path
 
-from .config import CONTROLLERS, ScenarioError, load_scenario
-
-REPO_DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"
-DEFAULT_SCENARIO = "three_robot_crossing"
+from .config import CONTROLLERS, DEFAULT_SCENARIO, REPO_DIAGRAMS, ScenarioError, load_scenario
+from .config import scenario_path as resolve_scenario
+RENDERED_FORMATS = ("png", "svg", "pdf")  # homogame diagram --out: drawn by Graphviz's dot
 PRESET_HELP = ("apply a named configuration from diagrams/presets/ (or a file) before any --set, "
                "e.g. paper: the method as published")
-
-
-def resolve_scenario(spec: str | None) -> Path:
-    """A scenario path, or the name of a file in ``diagrams/`` (with or without .yaml)."""
-    spec = spec or DEFAULT_SCENARIO
-    path = Path(spec)
-    if path.exists():
-        return path
-    for candidate in (REPO_DIAGRAMS / spec, REPO_DIAGRAMS / f"{spec}.yaml"):
-        if candidate.exists():
-            return candidate
-    return path  # load_scenario reports the missing file
 
 
 def write_trajectories_csv(result, path: Path) -> None:
@@ -45,15 +32,36 @@ def write_trajectories_csv(result, path: Path) -> None:
                 w.writerow([f"{t:.3f}", agent.name, f"{x:.5f}", f"{y:.5f}", f"{th:.5f}"])
 
 
+def _seeded(args) -> bool:
+    """``run`` of a seeded benchmark scenario: --seed, --agents or --walkers (seed 0 unless
+    --seed says otherwise), never beside a scenario file."""
+    flags = [f for f, given in (("--seed", getattr(args, "seed", None) is not None),
+                                ("--agents", getattr(args, "agents", None) is not None),
+                                ("--walkers", getattr(args, "walkers", False))) if given]
+    if flags and args.scenario:
+        raise ScenarioError(f"{flags[0]}: give a scenario file or --seed/--agents/--walkers, not both")
+    if getattr(args, "walkers", False) and args.agents is not None:
+        raise ScenarioError(f"--agents: a --walkers scenario sets its own robots (2-4), got --agents {args.agents}")
+    if flags and args.seed is None:
+        args.seed = 0
+    return bool(flags)
+
+
+def scenario_stem(args) -> str:
+    """The name a run's output folder starts with: the file's stem, or the seeded scenario's."""
+    if not _seeded(args):
+        return resolve_scenario(args.scenario).stem
+    return f"walkers_seed{args.seed}" if args.walkers else f"random{3 if args.agents is None else args.agents}_seed{args.seed}"
+
+
 def _load(args):
-    if getattr(args, "seed", None) is not None:
+    if _seeded(args):
         from .scenarios import random_scenario, walker_scenario
-        if args.scenario:
-            raise ScenarioError("--seed: give a scenario file or --seed/--agents, not both")
-        if args.agents < 2:
-            raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
-        scenario = (walker_scenario(args.seed) if getattr(args, "walkers", False)
-                    else random_scenario(args.agents, args.seed))
+        agents = 3 if args.agents is None else args.agents
+        if agents < 2:
+            raise ScenarioError(f"--agents: need at least 2 agents, got {agents}")
+        scenario = (walker_scenario(args.seed) if args.walkers
+                    else random_scenario(agents, args.seed))
         if getattr(args, "controller", None):
             scenario.controller = args.controller
         return _overridden(scenario, args)
@@ -88,14 +96,14 @@ def _overridden(scenario, args):
     return apply_overrides(scenario, overrides(args))
 
 
-def _run_and_save(scenario, out: Path, mcap: Path | None = None):
-    """Simulate (or run on the robots of ``scenario.plant``); write metrics.json and
-    trajectories.csv (before any plot); print the table."""
+def _run_and_save(scenario, out: Path, mcap: Path | None = None, hardware: bool = False):
+    """Simulate (or, ``hardware``, run on the robots of ``scenario.plant``); write
+    metrics.json and trajectories.csv (before any plot); print the table."""
     from .diagram import run_scenario
     from .metrics import compute_metrics, format_metrics_table, write_metrics
 
     out.mkdir(parents=True, exist_ok=True)
-    result = run_scenario(scenario, out, mcap)
+    result = run_scenario(scenario, out, mcap, hardware=hardware)
     metrics = compute_metrics(result)
     write_metrics(metrics, out / "metrics.json")
     write_trajectories_csv(result, out / "trajectories.csv")
@@ -106,23 +114,32 @@ def _run_and_save(scenario, out: Path, mcap: Path | None = None):
 def cmd_run(args) -> int:
     from .plotting import animate_trajectories, plot_trajectories
 
+    if args.sim and (args.hardware or args.plant):
+        raise ScenarioError("--sim: give --sim or --hardware/--plant, not both")
     scenario = _load(args)
-    stem = (resolve_scenario(args.scenario).stem if args.seed is None else
-            f"walkers_seed{args.seed}" if args.walkers else f"random{args.agents}_seed{args.seed}")
-    if args.sim:
-        scenario.plant = None
-    elif args.plant:
-        if scenario.plant is None:
-            raise ScenarioError("--plant: the scenario has no plant section")
+    stem = scenario_stem(args)
+    hardware = bool(args.hardware or args.plant)
+    if hardware and scenario.plant is None:
+        raise ScenarioError(f"--{'plant' if args.plant else 'hardware'}: the scenario has no plant section")
+    if args.plant:
         host, _, port = args.plant.rpartition(":")
         if not host or not port.isdigit() or not 1 <= int(port) <= 65535:
             raise ScenarioError(f"--plant: expected HOST:PORT, got {args.plant!r}")
         scenario.plant.host, scenario.plant.port = host, int(port)
-    out = Path(args.out or f"out/{stem}_{scenario.controller}")
+    if scenario.plant is not None and not hardware:
+        if not args.sim:
+            print(f"homogame: {stem} has a plant section: simulating it (--hardware drives the robots "
+                  f"at {scenario.plant.host}:{scenario.plant.port}, --plant HOST:PORT another server)",
+                  file=sys.stderr)
+        scenario.plant = None
+    out = Path(args.out or f"out/{stem}_{scenario.controller}{'_hardware' if hardware else ''}")
     mcap = Path(args.mcap) if args.mcap else None
-    result = _run_and_save(scenario, out, mcap)
+    where = (f"on the robots at {scenario.plant.host}:{scenario.plant.port}" if hardware
+             else f"simulating {scenario.simulation.time_limit:g} s at most")
+    print(f"homogame: {stem}, {scenario.controller}, {where}; Ctrl-C stops", file=sys.stderr, flush=True)
+    result = _run_and_save(scenario, out, mcap, hardware)
     written = [out / "metrics.json", out / "trajectories.csv"]
-    if scenario.plant is not None:
+    if hardware:
         written.append(out / scenario.plant.log)
     elif mcap is not None:
         written.append(mcap)
@@ -131,7 +148,8 @@ def cmd_run(args) -> int:
         written.append(animate_trajectories(result, out / "trajectories.gif"))
     print("wrote " + ", ".join(str(p) for p in written))
     if result.termination == "interrupted":
-        print("homogame: interrupted; zeros were sent and the logs above are complete", file=sys.stderr)
+        sent = "zeros were sent; " if hardware else ""
+        print(f"homogame: interrupted; {sent}the files above hold the run so far", file=sys.stderr)
         return 130
     return 0
 
@@ -146,7 +164,7 @@ def cmd_rig(args) -> int:
     if scenario.plant is None:
         raise ScenarioError("plant: the scenario has no plant section to stand in for")
     lab = FakeJackalLab.from_scenario(scenario, port=args.port if args.port is not None
-                                      else scenario.plant.port)
+                                      else scenario.plant.port, fresh_sessions=True)
     lab.host = args.host
     try:
         lab.start()
@@ -157,9 +175,15 @@ def cmd_rig(args) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
         print(f"rosbridge test lab on ws://{lab.host}:{lab.port} with "
-              f"{', '.join(scenario.agent_names)}; Ctrl-C stops", flush=True)
+              f"{', '.join(scenario.agent_names)}; each run starts from the scenario's starts; "
+              f"Ctrl-C stops", flush=True)
+        sessions = 0
         while True:
-            time.sleep(1.0)
+            time.sleep(0.2)
+            if lab.sessions != sessions:
+                sessions = lab.sessions
+                print(f"run {sessions}: {'connected' if sessions == 1 else 'robots back at their starts'}",
+                      flush=True)
     finally:
         lab.stop()
 
@@ -191,13 +215,31 @@ def cmd_diagram(args) -> int:
     if scenario.plant is not None:  # the hardware diagram, built without connecting
         from .hardware.fleet import JackalFleet
         fleet = JackalFleet(scenario)
+    out = Path(args.out) if args.out else None
+    fmt = out.suffix.lower().lstrip(".") if out is not None else ""
+    dot = None
+    if fmt in RENDERED_FORMATS:
+        import shutil
+        dot = shutil.which("dot")
+        if dot is None:
+            raise ScenarioError(f"--out: rendering {out.name} needs Graphviz's dot (apt-get install graphviz); "
+                                f"--out FILE.dot writes the text")
     text = build_diagram(scenario, fleet=fleet).diagram.GetGraphvizString()
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(text)
-        print(f"wrote {args.out}")
-    else:
+    if out is None:
         print(text)
+        return 0
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if dot is None:
+        out.write_text(text)
+    else:
+        import subprocess
+        done = subprocess.run([dot, f"-T{fmt}", "-o", str(out)], input=text, text=True,
+                              capture_output=True)
+        if done.returncode != 0:
+            print(f"homogame: error: dot -T{fmt}: {done.stderr.strip().splitlines()[-1:] or done.returncode}",
+                  file=sys.stderr)
+            return 1
+    print(f"wrote {out}")
     return 0
 
 
@@ -212,7 +254,7 @@ def cmd_homotopy(args) -> int:
     from .scenarios import along_straight_lines
 
     scenario = _load(args)
-    out = Path(args.out or f"out/{resolve_scenario(args.scenario).stem}_homotopy")
+    out = Path(args.out or f"out/{resolve_scenario(args.scenario).stem}_classes")
     out.mkdir(parents=True, exist_ok=True)
     c = scenario.control
     if not 0.0 <= args.progress < 1.0:
@@ -339,16 +381,21 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
     run.add_argument("--out", help="output folder (default: out/<scenario>_<controller>)")
     run.add_argument("--gif", action="store_true", help="also write an animated GIF")
-    run.add_argument("--seed", type=int, help="run the seeded random scenario of the benchmarks instead")
-    run.add_argument("--agents", type=int, default=3, help="agents of the --seed scenario (default 3)")
+    run.add_argument("--seed", type=int, help="run the seeded random scenario of the benchmarks instead "
+                     "(default 0 when --agents or --walkers is given)")
+    run.add_argument("--agents", type=int, help="agents of the seeded scenario (default 3)")
     run.add_argument("--walkers", action="store_true",
                      help="with --seed: the seeded scenario of the walkers benchmark (2-4 robots and a walker)")
     run.add_argument("--mcap", help="also write an MCAP log of the simulation to this file "
                      "(a run on hardware always writes DIR/<plant.log>)")
-    run.add_argument("--sim", action="store_true",
-                     help="simulate a scenario that has a plant section instead of driving the robots")
+    run.add_argument("--hardware", action="store_true",
+                     help="drive the real robots of the scenario's plant section (plant.host:plant.port); "
+                          "without it (or --plant) a scenario with a plant section is simulated")
     run.add_argument("--plant", metavar="HOST:PORT",
-                     help="the rosbridge server to drive (overrides plant.host and plant.port)")
+                     help="drive the robots over this rosbridge server (implies --hardware; overrides "
+                          "plant.host and plant.port), e.g. a local `homogame rig`")
+    run.add_argument("--sim", action="store_true",
+                     help="simulate a scenario with a plant section without the notice (the default)")
     run.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     run.add_argument("--preset", help=PRESET_HELP)
@@ -369,15 +416,16 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--preset", help=PRESET_HELP)
     cmp_.set_defaults(func=cmd_compare)
 
-    dia = sub.add_parser("diagram", help="write the Graphviz text of the scenario's Drake diagram")
+    dia = sub.add_parser("diagram", help="the scenario's Drake diagram: Graphviz text, or drawn (.png/.svg/.pdf, needs dot)")
     dia.add_argument("scenario", nargs="?", help=scenario_help)
     dia.add_argument("--controller", choices=CONTROLLERS, help="override the scenario's controller")
-    dia.add_argument("--out", help="output file (default: print to stdout)")
+    dia.add_argument("--out", help="output file: .png, .svg or .pdf drawn by Graphviz's dot, any other "
+                     "name the text (default: print the text)")
     dia.set_defaults(func=cmd_diagram)
 
     hom = sub.add_parser("homotopy", help="plan homotopy classes (at the starts, or --progress along); draw them, write paths.json")
     hom.add_argument("scenario", nargs="?", help=scenario_help)
-    hom.add_argument("--out", help="output folder (default: out/<scenario>_homotopy)")
+    hom.add_argument("--out", help="output folder (default: out/<scenario>_classes)")
     hom.add_argument("--index", type=int, help="resample index s of the ranking figure (default P/2)")
     hom.add_argument("--progress", type=float, default=0.0,
                      help="plan with every agent this fraction along its straight line (default 0: at the starts)")
@@ -453,6 +501,10 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print("homogame: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. homogame diagram | head: the reader has what it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes stdout
+        return 141
 
 
 if __name__ == "__main__":

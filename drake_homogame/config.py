@@ -422,6 +422,17 @@ def _unwrap_optional(tp):
     return tp, False
 
 
+def sections_with_field(field: str, exclude: str = "") -> list[str]:
+    """``section.field`` for every scenario section (but ``exclude``) that has ``field``:
+    the "did you mean" of a field put in the wrong section."""
+    found = []
+    for section, tp in typing.get_type_hints(Scenario).items():
+        tp = _unwrap_optional(tp)[0]
+        if section != exclude and dc.is_dataclass(tp) and field in typing.get_type_hints(tp):
+            found.append(f"{section}.{field}")
+    return found
+
+
 def _check_schema(data, tp, path: str) -> None:
     tp, optional = _unwrap_optional(tp)
     if data is None:
@@ -435,8 +446,10 @@ def _check_schema(data, tp, path: str) -> None:
         for key, value in data.items():
             child = f"{path}.{key}" if path else str(key)
             if key not in hints:
-                known = ", ".join(hints)
-                raise ScenarioError(f"{child}: unknown field {key!r} (known: {known})")
+                other = sections_with_field(key, exclude=path)
+                hint = (f"did you mean {' or '.join(other)}?" if other and "." not in path and "[" not in path
+                        else f"known: {', '.join(hints)}")
+                raise ScenarioError(f"{child}: unknown field {key!r} ({hint})")
             _check_schema(value, hints[key], child)
         return
     origin = typing.get_origin(tp)
@@ -696,15 +709,38 @@ def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
         problem = getattr(exc, "problem", None) or _one_line(exc)
         raise ScenarioError(f"{source}: malformed YAML{where}: {problem}") from None
     if raw is None:
-        raw = {}
+        raise ScenarioError(f"{source}: the file is empty (a scenario needs at least an agents list, "
+                            f"each with a start and a goal)")
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: expected a mapping at the top level, got {_fmt(raw)}")
-    _check_schema(raw, Scenario, "")
+    named = "" if source == "<string>" else f"{source}: "
     try:
-        scenario = yaml_load_typed(schema=Scenario, data=text)
+        _check_schema(raw, Scenario, "")
+        scenario = validate_scenario(yaml_load_typed(schema=Scenario, data=text))
+    except ScenarioError as exc:
+        raise ScenarioError(f"{named}{exc}") from None
     except Exception as exc:  # the schema walk should have caught it; keep it one line
         raise ScenarioError(f"{source}: {_one_line(exc)}") from None
-    return validate_scenario(scenario)
+    return scenario
+
+
+REPO_DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"  # the shipped scenarios
+DEFAULT_SCENARIO = "three_robot_crossing"
+
+
+def scenario_path(spec: str | None = None) -> Path:
+    """A scenario file: ``spec`` if it exists, else the file of that name (with or without
+    .yaml) in the shipped ``diagrams/`` or ``diagrams/hardware/``; None is the default
+    scenario. ``load_scenario`` reports a name that is neither."""
+    spec = spec or DEFAULT_SCENARIO
+    path = Path(spec)
+    if path.exists():
+        return path
+    for folder in (REPO_DIAGRAMS, REPO_DIAGRAMS / "hardware"):
+        for candidate in (folder / spec, folder / f"{spec}.yaml"):
+            if candidate.is_file():
+                return candidate
+    return path
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -741,8 +777,10 @@ def apply_overrides(scenario: Scenario, assignments) -> Scenario:
             raise ScenarioError(f"--set {path}: cannot parse the value {raw!r}") from None
         field_type = typing.get_type_hints(type(target)).get(field)
         if field_type is None:
-            raise ScenarioError(f"--set {path}: unknown field {field!r} "
-                                f"(known: {', '.join(f.name for f in dc.fields(target))})")
+            other = sections_with_field(field, exclude=section)
+            hint = (f"did you mean {' or '.join(other)}?" if other
+                    else f"known: {', '.join(f.name for f in dc.fields(target))}")
+            raise ScenarioError(f"--set {path}: unknown field {field!r} in {section} ({hint})")
         _check_schema(value, field_type, path)
         if field_type is float and isinstance(value, int):
             value = float(value)

@@ -27,6 +27,7 @@ from pydrake.systems.analysis import Simulator, SimulatorStatus
 from pydrake.systems.framework import Diagram, DiagramBuilder, EventStatus
 from pydrake.systems.primitives import Demultiplexer, LogVectorOutput, Multiplexer
 
+from . import interrupt
 from .config import Scenario
 from .dynamics import INPUT_SIZE, STATE_SIZE
 from .game.baseline import BaselineGame
@@ -196,7 +197,8 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
              realtime_rate: float = 0.0) -> SimulationResult:
     """Advance the Simulator until every agent is at its goal or the time limit passes.
 
-    Ctrl-C ends the run early (``termination == "interrupted"``) and keeps what was logged.
+    Ctrl-C ends the run at the next step (``termination == "interrupted"``, ``interrupt``)
+    and keeps what was logged.
     ``realtime_rate`` > 0 paces the Simulator against the wall clock (hardware: 1). A diagram
     built here has its worker processes stopped at the end (``close_workers``)."""
     if handles is None:
@@ -213,6 +215,8 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
     mux = diagram.GetSubsystemByName("joint_state_mux")
 
     def monitor(root_context):
+        if interrupt.requested():
+            return EventStatus.ReachedTermination(diagram, "interrupted")
         x = mux.get_output_port(0).Eval(mux.GetMyContextFromRoot(root_context))
         if goals_reached(scenario, x):
             return EventStatus.ReachedTermination(diagram, "all agents reached their goals")
@@ -221,12 +225,15 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
     simulator.set_monitor(monitor)
     start = time.perf_counter()
     simulator.Initialize()
-    try:
-        status = simulator.AdvanceTo(scenario.simulation.time_limit)
-        reached = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
-        termination = "goals reached" if reached else "time limit"
-    except KeyboardInterrupt:
-        termination = "interrupted"
+    with interrupt.sigint_requests_stop():
+        try:
+            status = simulator.AdvanceTo(scenario.simulation.time_limit)
+            reached = status.reason() == SimulatorStatus.ReturnReason.kReachedTerminationCondition
+            termination = "goals reached" if reached else "time limit"
+        except KeyboardInterrupt:
+            termination = "interrupted"
+        if interrupt.requested():
+            termination = "interrupted"
     wall = time.perf_counter() - start
     context = simulator.get_context()
     N = scenario.num_agents
@@ -269,30 +276,43 @@ def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) ->
     Connects (``JackalFleet.connect``: raises FleetError when the server or a VICON subject
     is missing), builds the hardware diagram with an MCAP log at ``log_path``, arms and runs.
     However the run ends (goals, time limit, Ctrl-C, an exception) every robot gets zeros and
-    the MCAP file is finished. While it runs, SIGUSR1 (``kill -USR1 PID``) or Enter on the
-    terminal re-arms after a latched fault."""
+    the MCAP file is finished (a failed connection leaves none). While it runs, SIGUSR1
+    (``kill -USR1 PID``) or Enter on the terminal re-arms after a latched fault."""
     from .hardware.fleet import JackalFleet, operator_rearm
     from .mcap_log import McapRunLog
 
-    with McapRunLog(log_path) as log, JackalFleet(scenario, log=log) as fleet:
-        fleet.connect()
-        handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log)
-        restore = operator_rearm(fleet)
-        try:
-            fleet.start()
-            return simulate(scenario, handles, realtime_rate=scenario.plant.realtime_rate)
-        finally:
-            restore()
-            close_workers(handles)
+    connected = False
+    try:
+        with McapRunLog(log_path) as log, JackalFleet(scenario, log=log) as fleet:
+            fleet.connect()
+            connected = True
+            handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log)
+            restore = operator_rearm(fleet)
+            try:
+                fleet.start()
+                return simulate(scenario, handles, realtime_rate=scenario.plant.realtime_rate)
+            finally:
+                restore()
+                close_workers(handles)
+    finally:
+        if not connected:  # no robot was driven: leave no empty log behind
+            Path(log_path).unlink(missing_ok=True)
 
 
 def run_scenario(scenario: Scenario, out: Optional[Path] = None,
-                 mcap: Optional[Path] = None) -> SimulationResult:
-    """Simulate, or run on hardware when the scenario has a ``plant`` (its MCAP log goes to
-    ``out / plant.log``); ``mcap`` also logs a simulation."""
-    if scenario.plant is not None:
+                 mcap: Optional[Path] = None, hardware: bool = False) -> SimulationResult:
+    """Simulate; with ``hardware=True`` drive the robots of the scenario's ``plant`` instead
+    (its MCAP log goes to ``out / plant.log``). ``mcap`` also logs a simulation. Real robots
+    move only on that explicit request: a scenario with a plant section simulates otherwise."""
+    if hardware:
+        if scenario.plant is None:
+            raise ValueError("run_scenario(hardware=True): the scenario has no plant section")
         log = Path(scenario.plant.log)
         return run_on_jackals(scenario, log if log.is_absolute() or out is None else out / log)
+    if scenario.plant is not None:
+        import copy
+        scenario = copy.copy(scenario)
+        scenario.plant = None
     if mcap is None:
         return simulate(scenario)
     from .mcap_log import McapRunLog

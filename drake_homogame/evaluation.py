@@ -11,6 +11,7 @@ seeded, so results do not depend on the number of workers or their order.
 from __future__ import annotations
 
 import json
+import sys
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -18,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .interrupt import ignore_sigint
 from .threads import pin_blas_threads
 
 def job_key(job: dict) -> str:
@@ -52,6 +54,8 @@ def _run_simulation(job: dict) -> dict:
     from .metrics import compute_metrics
 
     result = simulate(_scenario_for(job))
+    if result.termination == "interrupted":
+        raise KeyboardInterrupt  # not a result: the sweep stops, --resume runs it again
     out = {"metrics": compute_metrics(result)}
     if job.get("keep_trajectory"):
         out["trajectory"] = {"times": np.round(result.times, 3).tolist(),
@@ -147,14 +151,20 @@ def load_results(path: Path) -> dict:
     return done
 
 
+def _sweep_worker() -> None:
+    """A sweep's worker process: one BLAS thread; Ctrl-C is the parent's to handle."""
+    pin_blas_threads()
+    ignore_sigint()
+
+
 def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | None = None,
             resume: bool = False, progress: bool = True, description: str = "jobs",
             overrides=()) -> list:
     """Run the jobs not yet in ``results_path``; return all results in job order.
 
     ``overrides`` (``section.field=value`` strings, ``config.apply_overrides``) apply to every
-    job's scenario and are part of its key. Ctrl-C stops the sweep; what finished is already
-    on disk and is returned.
+    job's scenario and are part of its key. Ctrl-C stops the sweep (KeyboardInterrupt is
+    raised again); what finished is already on disk for ``resume``.
     """
     if overrides:
         jobs = [dict(j, set=";".join(overrides)) for j in jobs]
@@ -188,19 +198,22 @@ def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | N
             for job in todo:
                 record(run_job(job))
         else:
-            with ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                     initializer=pin_blas_threads) as pool:
+            pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
+                                       initializer=_sweep_worker)
+            try:
                 futures = [pool.submit(run_job, j) for j in todo]
-                try:
-                    for future in as_completed(futures):
-                        record(future.result())
-                except KeyboardInterrupt:
-                    for f in futures:
-                        f.cancel()
-                    raise
+                for future in as_completed(futures):
+                    record(future.result())
+            except KeyboardInterrupt:  # the workers ignore SIGINT: stop them here, now
+                for process in list(getattr(pool, "_processes", {}).values()):
+                    process.terminate()
+                pool.shutdown(wait=False, cancel_futures=True)
+                raise
+            pool.shutdown()
     except KeyboardInterrupt:
         print(f"\ninterrupted: {len(done)} of {len(jobs)} results are in {results_path}; "
-              f"rerun with --resume for the rest")
+              f"rerun with --resume for the rest", file=sys.stderr)
+        raise
     finally:
         if bar is not None:
             bar.close()

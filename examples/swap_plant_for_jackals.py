@@ -1,6 +1,6 @@
 """The same controller diagram on simulated robots and on Jackals (here: the offline rig).
 
-Builds the diagram of diagrams/jackal_lab.yaml twice — once with UnicycleRobots, once with
+Builds the diagram of diagrams/hardware/jackal_lab.yaml twice — once with UnicycleRobots, once with
 JackalInterfaces on a JackalFleet talking rosbridge to FakeJackalLab on a free local port —
 shows that both export the same ports, then runs the hardware one in real time, with an MCAP
 log. Against real robots, drop the rig and keep the plant section's host and port.
@@ -9,15 +9,14 @@ log. Against real robots, drop the rig and keep the plant section's host and por
 """
 
 import copy
-from pathlib import Path
 
-from drake_homogame.config import load_scenario
+from drake_homogame.config import load_scenario, scenario_path
 from drake_homogame.diagram import build_diagram, run_on_jackals
 from drake_homogame.hardware.fleet import JackalFleet
 from drake_homogame.hardware.rig import FakeJackalLab
 from drake_homogame.metrics import compute_metrics, format_metrics_table
 
-scenario = load_scenario(Path(__file__).resolve().parent.parent / "diagrams" / "jackal_lab.yaml")
+scenario = load_scenario(scenario_path("jackal_lab"))
 simulated = copy.deepcopy(scenario)
 simulated.plant = None
 

@@ -93,7 +93,7 @@ def test_cli_bad_file_exits_2_with_one_line(tmp_path, capsys):
     bad.write_text(TWO + "control: {dt: -1}\n")
     assert main(["run", str(bad), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
-    assert err == "homogame: error: control.dt: must be positive, got -1.0"
+    assert err == f"homogame: error: {bad}: control.dt: must be positive, got -1.0"
     assert not (tmp_path / "o" / "metrics.json").exists()
 
 
@@ -104,7 +104,7 @@ def test_cli_subprocess_no_traceback(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
-    assert proc.stderr.strip() == "homogame: error: agents: need at least 2 agents, got 1"
+    assert proc.stderr.strip() == f"homogame: error: {bad}: agents: need at least 2 agents, got 1"
 
 
 def test_swapping_places_is_allowed():

@@ -2,6 +2,7 @@
 WebSocket to FakeJackalLab, which simulates the robots and the VICON."""
 
 import _thread
+import json
 import math
 import signal
 import threading
@@ -26,7 +27,7 @@ from drake_homogame.metrics import compute_metrics
 from drake_homogame.systems import PotentialGameMpc
 from drake_homogame.systems.jackal import JackalInterface
 
-LAB = Path(__file__).resolve().parent.parent / "diagrams" / "jackal_lab.yaml"
+LAB = Path(__file__).resolve().parent.parent / "diagrams" / "hardware" / "jackal_lab.yaml"
 R1_CMD, R2_CMD = "/j100_0001/cmd_vel", "/j100_0002/cmd_vel"
 
 
@@ -342,14 +343,56 @@ def test_exception_sends_zeros_and_finishes_the_mcap_file(lab, tmp_path):
     assert log["/R1/pose"] and log["/faults"][-1]["name"] == "SHUTDOWN"
 
 
-def test_cli_reports_a_missing_server_and_a_bad_plant_option_in_one_line(capsys):
+def test_cli_reports_a_missing_server_and_a_bad_plant_option_in_one_line(capsys, tmp_path):
     from drake_homogame.cli import main
 
-    assert main(["run", str(LAB), "--plant", "127.0.0.1:1"]) == 1
-    err = capsys.readouterr().err.strip()
-    assert err.startswith("homogame: error: plant: no rosbridge server at ws://127.0.0.1:1") and "\n" not in err
-    assert main(["run", str(LAB), "--plant", "nowhere"]) == 2
+    assert main(["run", str(LAB), "--plant", "127.0.0.1:1", "--out", str(tmp_path / "run")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("homogame: error: plant: no rosbridge server at ws://127.0.0.1:1")
+    assert not (tmp_path / "run" / "run.mcap").exists()  # no robot driven, no empty log
+    assert main(["run", str(LAB), "--plant", "nowhere", "--out", str(tmp_path / "run")]) == 2
     assert "--plant: expected HOST:PORT, got 'nowhere'" in capsys.readouterr().err
+
+
+def test_a_hardware_scenario_simulates_without_the_opt_in(capsys, tmp_path):
+    """The plant points at a loopback port that listens: without --hardware nothing connects."""
+    import socket
+
+    from drake_homogame.cli import main
+
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen()
+        server.setblocking(False)
+        port = server.getsockname()[1]
+        text = LAB.read_text().replace("host: 192.168.131.1", "host: 127.0.0.1").replace(
+            "port: 9090", f"port: {port}")
+        assert f"port: {port}" in text and "192.168" not in text.split("plant:")[1]
+        lab = tmp_path / "lab.yaml"
+        lab.write_text(text)
+        assert main(["run", str(lab), "--out", str(tmp_path / "run"), "--set", "simulation.time_limit=1"]) == 0
+        with pytest.raises(BlockingIOError):
+            server.accept()
+    err = capsys.readouterr().err
+    assert "has a plant section: simulating it (--hardware drives the robots" in err
+    metrics = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert metrics["sim_time"] == pytest.approx(1.0, abs=0.11)
+    assert not (tmp_path / "run" / "run.mcap").exists()
+
+
+def test_the_rig_starts_every_run_from_the_scenario_starts(tmp_path):
+    """A second rehearsal against the same rig starts where the scenario says, not where the
+    first run left the robots; a dropped link (server restart) keeps the poses."""
+    scenario = load_scenario(LAB)
+    scenario.simulation.time_limit = 2.0
+    with FakeJackalLab.from_scenario(scenario, fresh_sessions=True) as rig:
+        scenario.plant.host, scenario.plant.port = "127.0.0.1", rig.port
+        for run in range(2):
+            result = run_on_jackals(scenario, tmp_path / f"run{run}.mcap")
+            assert np.hypot(*(result.states[0, 0, :2] - scenario.agents[0].start[:2])) < 0.05
+            assert np.hypot(*(result.states[-1, 0, :2] - scenario.agents[0].start[:2])) > 0.3
+            wait_for(lambda: rig._session_over)
+        assert rig.sessions == 2
 
 
 def test_sigusr1_re_arms_after_the_cause_is_fixed(lab):

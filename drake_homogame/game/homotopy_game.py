@@ -25,6 +25,7 @@ import time
 
 import numpy as np
 
+from .. import interrupt
 from ..config import Scenario
 from ..references import time_indexed_reference
 from .parallel import CandidateSolver
@@ -316,6 +317,8 @@ class HomotopyGame:
                 return False
             best = min((score(order[j], sol) for j, sol in enumerate(earlier)
                         if sol is not None and sol.success), default=np.inf)
+            if best < np.inf and interrupt.requested():
+                return True  # Ctrl-C: the run ends at this step, keep what we have
             floor = (arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
                      if by_arrival else 0.0)
             return penalties[k] + floor >= best

@@ -26,6 +26,7 @@ import warnings
 from importlib import import_module
 from multiprocessing import get_context
 
+from ..interrupt import ignore_sigint
 from ..threads import pin_blas_threads
 
 
@@ -33,6 +34,7 @@ def _serve(conn, ocp_args: tuple) -> None:
     """Worker loop: build the OCP once, then answer ("solve", ocp.solve arguments) and
     ("map", fn, argument tuples) until told to stop."""
     pin_blas_threads()
+    ignore_sigint()
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])

@@ -70,12 +70,22 @@ class _Connection:
 
 
 class FakeJackalLab:
-    """A rosbridge-compatible lab on ``host:port`` (port 0: any free port; see ``port``)."""
+    """A rosbridge-compatible lab on ``host:port`` (port 0: any free port; see ``port``).
+
+    ``fresh_sessions``: a connection after the previous client closed its WebSocket cleanly
+    (a run that ended) finds every body back at its start (``homogame rig``: each rehearsal
+    starts from the scenario's starts); a reconnect after a dropped link keeps the poses."""
 
     def __init__(self, bodies: list[RigBody], host: str = "127.0.0.1", port: int = 0,
                  physics_rate: float = 100.0, pose_rate: float = 100.0,
-                 command_timeout: float = 0.5, script_limits: LimitsConfig = LimitsConfig()):
+                 command_timeout: float = 0.5, script_limits: LimitsConfig = LimitsConfig(),
+                 fresh_sessions: bool = False):
         self.bodies = {b.name: b for b in bodies}
+        self.starts = {b.name: b.pose.copy() for b in bodies}
+        self.fresh_sessions = fresh_sessions  # a client that closed cleanly ended its session
+        self.sessions = 0
+        self._session_over = False
+        self._closing = False
         self.host, self.port = host, port
         self.physics_rate, self.pose_rate = physics_rate, pose_rate
         self.command_timeout = command_timeout
@@ -122,6 +132,7 @@ class FakeJackalLab:
         self._serve_thread.start()
 
     def _close_server(self) -> None:
+        self._closing = True  # connections we drop do not end their client's session
         if self._server is not None:
             self._server.shutdown()
             self._serve_thread.join(timeout=5.0)
@@ -133,6 +144,7 @@ class FakeJackalLab:
                 c.ws.close()
             except Exception:  # noqa: BLE001 - already gone
                 pass
+        self._closing = False
 
     def restart(self, downtime: float = 0.5) -> None:
         """Drop every connection, stay away ``downtime`` s, then serve on the same port."""
@@ -181,17 +193,35 @@ class FakeJackalLab:
     def _handle(self, ws) -> None:
         conn = _Connection(ws)
         with self._lock:
+            if not self._connections and (self.sessions == 0 or self._session_over):
+                if self.fresh_sessions and self.sessions > 0:
+                    self._reset_bodies()
+                self.sessions += 1
+                self._session_over = False
             self._connections.append(conn)
             self.connections_made += 1
+        closed_cleanly = False
         try:
             for raw in ws:
                 self._on_message(conn, raw)
+            closed_cleanly = not self._closing
         except Exception:  # noqa: BLE001 - a dropped client ends its handler quietly
             pass
         finally:
             with self._lock:
                 if conn in self._connections:
                     self._connections.remove(conn)
+                if closed_cleanly and not self._connections:
+                    self._session_over = True
+
+    def _reset_bodies(self) -> None:
+        """A new session (``fresh_sessions``): every body back at its start, at rest, the
+        scripted agents waiting for the first command again. Called with the lock held."""
+        for name, body in self.bodies.items():
+            body.pose = self.starts[name].copy()
+            body.command, body.command_time = np.zeros(2), -np.inf
+            body.waypoint, body.arrived = 0, -1.0
+        self.first_command = None
 
     def _on_message(self, conn: _Connection, raw) -> None:
         try:

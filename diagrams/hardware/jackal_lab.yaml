@@ -1,7 +1,7 @@
 # The paper's hardware trial: two Clearpath Jackals cross a VICON room while a person, tracked
-# by VICON but never commanded, walks through the middle. `homogame run diagrams/jackal_lab.yaml`
-# drives the real robots (README "Running on Jackals"); without the `plant` section the same
-# file simulates (the person then walks the `scripted` waypoints, as `homogame rig` does).
+# by VICON but never commanded, walks through the middle. `homogame run jackal_lab --hardware`
+# drives the real robots (README "Running on Jackals"); `homogame run jackal_lab` simulates the
+# same file (the person then walks the `scripted` waypoints, as `homogame rig` does).
 agents:                 # the robots of irrational_crossing.yaml (paper Fig. 4b)
   - name: R1
     start: [-3.5, -0.3, 0.0]
