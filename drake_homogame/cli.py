@@ -202,6 +202,9 @@ def cmd_compare(args) -> int:
         s.controller = controller
         print(f"== {controller}")
         results.append(_run_and_save(s, out / controller))
+        if results[-1].termination == "interrupted":
+            print(f"homogame: interrupted; {out / controller} holds that run so far", file=sys.stderr)
+            return 130
     figure = plot_comparison(results, out / "comparison.png")
     print(f"wrote {figure} and {', '.join(str(out / c / 'metrics.json') for c in args.controllers)}")
     return 0
