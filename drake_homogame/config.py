@@ -21,6 +21,7 @@ from pydrake.common.yaml import yaml_load_typed
 from .prediction import PREDICTION_MODES
 
 CONTROLLERS = ("homotopy", "baseline", "nh-orca")
+FALLBACKS = ("brake", "nh-orca")  # game.fallback: a tick with no solution and no safe plan to replay
 SOLVERS = ("snopt", "ipopt", "sqp-rti")
 RTI_QP_SOLVERS = ("piqp", "osqp")
 SELECTIONS = ("arrival", "potential")      # homotopy.selection: ours, the paper's
@@ -174,6 +175,7 @@ class GameConfig:
     rti_give_up_violation: float = 1.0
     replay_tolerance: float = 0.1
     rti_retry_steps: int = 1
+    fallback: str = "brake"
 
 
 @dc.dataclass
@@ -565,6 +567,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                             f"(choose from {', '.join(RTI_QP_SOLVERS)})")
     if game.solver not in SOLVERS:
         raise ScenarioError(f"game.solver: unknown solver {game.solver!r} (choose from {', '.join(SOLVERS)})")
+    if game.fallback not in FALLBACKS:
+        raise ScenarioError(f"game.fallback: unknown {game.fallback!r} (choose from {', '.join(FALLBACKS)})")
     for field in ("min_distance", "major_iterations_limit", "iterations_limit",
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",

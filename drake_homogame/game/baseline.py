@@ -10,7 +10,8 @@ import numpy as np
 from ..config import Scenario
 from ..references import time_indexed_reference
 from ..prediction import Roles
-from .mpc import Packer, PlanMemory, obstacle_margin, receding_horizon_tick, solve_warm_then_cold
+from .mpc import (Packer, PlanMemory, escape_commands, obstacle_margin, receding_horizon_tick,
+                  solve_warm_then_cold)
 from . import make_ocp
 from .ocp import OcpSolution
 
@@ -69,7 +70,7 @@ class BaselineGame:
         tick = receding_horizon_tick(xp, previous, s.limits, s.control.dt,
                                      lambda x0, warm: self.solve(x0, warm, obstacles),
                                      s.game.min_distance, s.game.replay_tolerance, self._driven,
-                                     obstacles)
+                                     obstacles, lambda: escape_commands(s, x, velocities, self.roles.players))
         diag = {"game_ms": 1e3 * tick.solution.solve_time,
                 "status": float(tick.solution.status),
                 "solved": float(tick.solved),

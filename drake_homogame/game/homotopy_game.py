@@ -32,7 +32,7 @@ from .parallel import CandidateSolver
 from ..homotopy.signatures import winding_codes
 from ..references import arc_lengths, path_progress
 from ..prediction import Roles
-from .mpc import (Packer, PlanMemory, fallback_tick, obstacle_margin, shifted_guess,
+from .mpc import (Packer, PlanMemory, escape_commands, fallback_tick, obstacle_margin, shifted_guess,
                   solve_warm_then_cold, success_tick)
 from . import make_ocp
 
@@ -369,7 +369,8 @@ class HomotopyGame:
 
         if feasible == 0:
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
-                                 s.game.replay_tolerance, self._driven, obstacles)
+                                 s.game.replay_tolerance, self._driven, obstacles,
+                                 escape_commands(s, x_all, velocities, self.roles.players))
             m_new = dict(m, **tick.memory.as_arrays(), **watch, free_applied=[0.0])
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's

@@ -141,16 +141,36 @@ def replay_is_safe(x_init: np.ndarray, commands: np.ndarray, dt: float, separati
     return True
 
 
+def escape_commands(scenario, x_all: np.ndarray, velocities: Optional[np.ndarray],
+                    players: Sequence[int]) -> Optional[np.ndarray]:
+    """``game.fallback: nh-orca``: the players' NH-ORCA commands (P, 2) from the joint state,
+    every agent at its estimated velocity (``velocities`` (N, 2), the AgentPredictor's), for
+    a tick with no solution and no safe plan to replay: braking there leaves robots that
+    jammed standing for good (e.g. round a person standing in the crossing), NH-ORCA's local
+    step gets them moving apart. None with ``fallback: brake``."""
+    if scenario.game.fallback != "nh-orca":
+        return None
+    from ..orca.nh_orca import nh_orca_commands
+
+    v = np.zeros((len(x_all), 2)) if velocities is None else np.asarray(velocities, float)
+    goals = np.array([a.goal for a in scenario.agents], dtype=float)
+    rng = np.random.default_rng(scenario.orca.seed)
+    _, commands, _ = nh_orca_commands(np.asarray(x_all, float), v, goals, scenario.orca, scenario.limits,
+                                      scenario.control.dt, rng)
+    return commands[list(players)]
+
+
 def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution],
                   x_init: np.ndarray, dt: float, separation: float, tolerance: float,
                   driven: Optional[Sequence[bool]] = None,
-                  obstacles: Optional[np.ndarray] = None) -> TickResult:
+                  obstacles: Optional[np.ndarray] = None,
+                  escape: Optional[np.ndarray] = None) -> TickResult:
     """No usable solution this tick: the previous plan's control for now, if the rest of the
     plan is safe to replay from ``x_init`` (``replay_is_safe``, over the pairs of players the
     game drives: ``driven``, default all, and against the predicted agents ``obstacles``),
-    else brake. A player the game does not drive (a scripted one in ``player`` mode) is left
-    out: its part of the plan is only a guess, and braking for it would leave the others
-    standing in its way."""
+    else brake, or apply ``escape`` (``escape_commands``) if given. A player the game does
+    not drive (a scripted one in ``player`` mode) is left out: its part of the plan is only a
+    guess, and braking for it would leave the others standing in its way."""
     N, T = memory.commands.shape[:2]
     age = memory.age + 1
     mine = np.ones(N, bool) if driven is None else np.asarray(driven, bool)
@@ -160,6 +180,9 @@ def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[O
         command = np.clip(memory.commands[:, age],
                           [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
         return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
+    if escape is not None:
+        command = np.where(mine[:, None], escape, brake_command(N, limits))
+        return TickResult(command, PlanMemory.empty(N, T), solution, False, "escape")
     return TickResult(brake_command(N, limits), PlanMemory.empty(N, T), solution, False, "brake")
 
 
@@ -198,13 +221,15 @@ def receding_horizon_tick(x_init: np.ndarray, memory: PlanMemory, limits: Limits
                           dt: float, solve: Callable[[np.ndarray, Optional[tuple]], OcpSolution],
                           separation: float, tolerance: float,
                           driven: Optional[Sequence[bool]] = None,
-                          obstacles: Optional[np.ndarray] = None) -> TickResult:
+                          obstacles: Optional[np.ndarray] = None,
+                          escape: Optional[Callable[[], Optional[np.ndarray]]] = None) -> TickResult:
     """One MPC tick around ``solve(x_init, warm_start_or_None)`` (None: start from references;
-    ``solve`` retries, ``solve_warm_then_cold``)."""
+    ``solve`` retries, ``solve_warm_then_cold``); ``escape()``: the fallback's commands
+    instead of braking (``escape_commands``), asked for only on a failed tick."""
     warm = (shifted_guess(memory.states, memory.commands, x_init, memory.age + 1, dt)
             if memory.valid else None)
     solution = solve(x_init, warm)
     if solution.success:
         return success_tick(solution)
     return fallback_tick(memory, limits, solution, x_init, dt, separation, tolerance, driven,
-                         obstacles)
+                         obstacles, escape() if escape is not None else None)
