@@ -133,7 +133,11 @@ class GameConfig:
     ``replay_tolerance`` [m]: on a tick whose solves all fail, the previous plan's next
     control is applied only if the rest of that plan, rolled out from the current states,
     keeps every pair of game-driven agents within that of the game's separation (1 m; a pair
-    already closer: no closer than now); otherwise the robots brake (``game/mpc.py``).
+    already closer: no closer than now); otherwise ``fallback``: ``nh-orca`` (the default
+    since issue 16) applies NH-ORCA's step for the players (``orca`` settings), ``brake``
+    (the paper preset's) brakes (``game/mpc.py``). With ``nh-orca``, while the homotopy
+    game's deadlock watch keeps its free candidate out and no class is feasible, NH-ORCA's
+    step drives at once (no replay of the jammed plan, no patient retries).
 
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
@@ -175,7 +179,7 @@ class GameConfig:
     rti_give_up_violation: float = 1.0
     replay_tolerance: float = 0.1
     rti_retry_steps: int = 1
-    fallback: str = "brake"
+    fallback: str = "nh-orca"
 
 
 @dc.dataclass

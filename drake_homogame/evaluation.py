@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import REPO_DIAGRAMS, preset_assignments
 from .interrupt import ignore_sigint
 from .threads import pin_blas_threads
 
@@ -672,8 +673,7 @@ def run_walkers(trials: int, out: Path, workers: int = 1, scheduler=None, resume
 # Ablations (issue 15): what each departure from the paper changes, paired with the baseline
 # --------------------------------------------------------------------------------------
 
-PAPER = ("planner.others=snapshot", "homotopy.selection=potential", "homotopy.free_candidate=false",
-         "prediction.mode=player")  # diagrams/presets/paper.yaml (a test checks they agree)
+PAPER = tuple(preset_assignments(REPO_DIAGRAMS / "presets" / "paper.yaml"))  # --preset paper
 ABLATION_VARIANTS = (  # (label, controller, overrides)
     ("baseline", "baseline", ()),
     ("paper", "homotopy", PAPER),
@@ -684,6 +684,7 @@ ABLATION_VARIANTS = (  # (label, controller, overrides)
     ("ours without the predicted planner", "homotopy", ("planner.others=snapshot",)),
     ("ours without arrival selection", "homotopy", ("homotopy.selection=potential",)),
     ("ours without the free candidate", "homotopy", ("homotopy.free_candidate=false",)),
+    ("ours without the NH-ORCA escape", "homotopy", ("game.fallback=brake",)),
     ("ours", "homotopy", ()),
 )
 

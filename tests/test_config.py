@@ -112,12 +112,13 @@ def test_swapping_places_is_allowed():
     assert s.num_agents == 2
 
 
-def test_the_paper_preset_sets_what_the_ablations_call_the_paper():
+def test_the_paper_preset_is_the_published_method():
     from drake_homogame.cli import resolve_preset
     from drake_homogame.config import preset_assignments
-    from drake_homogame.evaluation import PAPER
 
-    assert sorted(preset_assignments(resolve_preset("paper"))) == sorted(PAPER)
+    assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
+        "planner.others=snapshot", "homotopy.selection=potential", "homotopy.free_candidate=false",
+        "prediction.mode=player", "game.fallback=brake"])
 
 
 def test_a_missing_preset_names_the_known_ones(capsys):

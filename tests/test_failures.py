@@ -1,16 +1,19 @@
 """A solver that fails never crashes a run: the MPC falls back and counts the failure."""
 
 import numpy as np
+import pytest
 
 from drake_homogame.diagram import simulate
 from drake_homogame.metrics import compute_metrics
 from drake_homogame.plotting import animate_trajectories
 
 
-def test_forced_solver_failures_are_counted_and_the_run_completes(crossing, tmp_path):
+@pytest.mark.parametrize("fallback", ["nh-orca", "brake"])
+def test_forced_solver_failures_are_counted_and_the_run_completes(crossing, tmp_path, fallback):
     crossing.game.solver = "snopt"
     crossing.game.major_iterations_limit = 1
     crossing.game.iterations_limit = 1
+    crossing.game.fallback = fallback
     crossing.simulation.time_limit = 2.0
     result = simulate(crossing)
     m = compute_metrics(result)
@@ -18,8 +21,12 @@ def test_forced_solver_failures_are_counted_and_the_run_completes(crossing, tmp_
     assert m["solver_failures"] >= 15
     assert m["collisions"] == 0
     assert np.all(result.diagnostics["solved"] == 0)
-    # Fallback is braking when no plan was ever found: robots stay at their starts.
-    np.testing.assert_allclose(result.states[-1, :, :2], result.states[0, :, :2], atol=1e-9)
+    start, end = result.states[0, :, :2], result.states[-1, :, :2]
+    goals = np.array([a.goal for a in crossing.agents])
+    if fallback == "brake":  # no plan was ever found: the robots stay at their starts
+        np.testing.assert_allclose(end, start, atol=1e-9)
+    else:  # NH-ORCA's step drives them towards their goals meanwhile
+        assert np.all(np.linalg.norm(goals - end, axis=1) < np.linalg.norm(goals - start, axis=1) - 0.3)
     gif = animate_trajectories(result, tmp_path / "run.gif", max_frames=5)
     assert gif.read_bytes()[:6] == b"GIF89a"
 

@@ -284,11 +284,16 @@ class _FailsUnlessFree:
         return OcpSolution(False, -2, np.inf, X0, U0, 0.001, "stub")
 
 
-def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasible(crossing):
+@pytest.mark.parametrize("fallback", ["brake", "nh-orca"])
+def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasible(crossing, fallback):
     """The deadlock watch keeps the free candidate (the baseline's tick) out for stall_time so
-    a homotopy class can break a jam; if no class is feasible the tick is the free candidate's,
-    not a fallback, and ticks not under the free candidate do not count towards a new stall
-    (before, the free candidate could stay out for good while every class failed)."""
+    a homotopy class can break a jam; if no class is feasible the tick is NH-ORCA's step
+    (game.fallback nh-orca: it gets the jam moving) or with ``brake`` the free candidate's,
+    and ticks not under the free candidate do not count towards a new stall (before, the
+    free candidate could stay out for good while every class failed)."""
+    from drake_homogame.game.mpc import escape_commands
+
+    crossing.game.fallback = fallback
     x, goals = _mid_crossing(crossing, 0.1)
     c = crossing.control
     plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
@@ -299,9 +304,15 @@ def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasi
              stalled_for=np.full(game.num_players, crossing.homotopy.stall_time))
     stub = _FailsUnlessFree(game.ocp)
     game.solver.ocp = stub
-    _, memory, diag = game.step(x, game._packer.pack(**m), plan)
+    command, memory, diag = game.step(x, game._packer.pack(**m), plan)
     assert stub.calls >= 1  # the classes were tried
-    assert diag["solved"] == 1.0 and diag["failures"] == 0.0 and diag["selected"] == game.K
+    if fallback == "brake":
+        assert diag["solved"] == 1.0 and diag["failures"] == 0.0 and diag["selected"] == game.K
+    else:
+        assert diag["solved"] == 0.0 and diag["failures"] == 1.0
+        escape = escape_commands(crossing, x, None, game.roles.players)
+        np.testing.assert_allclose(command, escape)
+        assert np.all(escape[:, 0] > 0.05)  # moving, not braking
     m = game._packer.unpack(memory)
     assert m["free_blocked"][0] > 0 and m["free_applied"][0] == 0.0  # still out, and not counting
     # while out, standing still does not add up: the free candidate comes back after stall_time

@@ -4,7 +4,9 @@
 # be), the game keeps the candidate of lowest Phi_h + lambda (each against its own
 # references), Pi_top holds only homotopy candidates (no free candidate), and an agent we
 # don't command (scripted, observed only) is a player of the game, with a reference to its
-# YAML goal.
+# YAML goal. A tick whose solves all fail replays the last plan or brakes (the paper says
+# nothing about it; ours takes NH-ORCA's step instead).
 planner: {others: snapshot}
 homotopy: {selection: potential, free_candidate: false}
 prediction: {mode: player}
+game: {fallback: brake}

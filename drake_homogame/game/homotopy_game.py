@@ -329,14 +329,16 @@ class HomotopyGame:
         def none_succeeded():
             return not any(r is not None and r.success for r in results)
 
-        if self.free and K not in order and none_succeeded():
-            # the deadlock watch keeps the free candidate out, but no class is feasible: the
-            # baseline's own tick (with its retry) rather than a fallback
+        escapes = s.game.fallback == "nh-orca"
+        watching = self.free and K not in order  # the deadlock watch keeps the free candidate out
+        if watching and none_succeeded() and not escapes:
+            # but no class is feasible: the baseline's own tick (with its retry) rather than
+            # braking (with game.fallback nh-orca: NH-ORCA's step, below, gets the jam moving)
             cached, retry = self._cached(m, K, None, cache_age)
             order.append(K)
             tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True))
             results.append(solve_candidate(self.ocp, *tasks[-1]))
-        if s.homotopy.retry_failed and none_succeeded():
+        if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
             # every candidate failed: those warm-started are solved again from their references,
             # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
             # (not one solved with its own retry, t[7]: the free candidate's just above)
@@ -370,7 +372,8 @@ class HomotopyGame:
         if feasible == 0:
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
                                  s.game.replay_tolerance, self._driven, obstacles,
-                                 escape_commands(s, x_all, velocities, self.roles.players))
+                                 escape_commands(s, x_all, velocities, self.roles.players),
+                                 replay=not watching)
             m_new = dict(m, **tick.memory.as_arrays(), **watch, free_applied=[0.0])
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's

@@ -164,17 +164,18 @@ def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[O
                   x_init: np.ndarray, dt: float, separation: float, tolerance: float,
                   driven: Optional[Sequence[bool]] = None,
                   obstacles: Optional[np.ndarray] = None,
-                  escape: Optional[np.ndarray] = None) -> TickResult:
+                  escape: Optional[np.ndarray] = None, replay: bool = True) -> TickResult:
     """No usable solution this tick: the previous plan's control for now, if the rest of the
     plan is safe to replay from ``x_init`` (``replay_is_safe``, over the pairs of players the
     game drives: ``driven``, default all, and against the predicted agents ``obstacles``),
     else brake, or apply ``escape`` (``escape_commands``) if given. A player the game does
     not drive (a scripted one in ``player`` mode) is left out: its part of the plan is only a
-    guess, and braking for it would leave the others standing in its way."""
+    guess, and braking for it would leave the others standing in its way. ``replay`` False:
+    no replay (the plan is the jam that the homotopy game's deadlock watch is breaking)."""
     N, T = memory.commands.shape[:2]
     age = memory.age + 1
     mine = np.ones(N, bool) if driven is None else np.asarray(driven, bool)
-    if (memory.valid and age < T
+    if (replay and memory.valid and age < T
             and replay_is_safe(x_init[mine], memory.commands[mine, age:], dt, separation, tolerance,
                                obstacles)):
         command = np.clip(memory.commands[:, age],
