@@ -14,6 +14,7 @@ import signal
 import sys
 from pathlib import Path
 
+from . import interrupt
 from .config import CONTROLLERS, DEFAULT_SCENARIO, REPO_DIAGRAMS, ScenarioError, load_scenario
 from .config import scenario_path as resolve_scenario
 RENDERED_FORMATS = ("png", "svg", "pdf")  # homogame diagram --out: drawn by Graphviz's dot
@@ -136,8 +137,9 @@ def cmd_run(args) -> int:
     mcap = Path(args.mcap) if args.mcap else None
     where = (f"on the robots at {scenario.plant.host}:{scenario.plant.port}" if hardware
              else f"simulating {scenario.simulation.time_limit:g} s at most")
-    print(f"homogame: {stem}, {scenario.controller}, {where}; Ctrl-C stops", file=sys.stderr, flush=True)
-    result = _run_and_save(scenario, out, mcap, hardware)
+    with interrupt.sigint_requests_stop():  # from here on, Ctrl-C ends the run and keeps it
+        print(f"homogame: {stem}, {scenario.controller}, {where}; Ctrl-C stops", file=sys.stderr, flush=True)
+        result = _run_and_save(scenario, out, mcap, hardware)
     written = [out / "metrics.json", out / "trajectories.csv"]
     if hardware:
         written.append(out / scenario.plant.log)

@@ -20,30 +20,35 @@ def requested() -> bool:
     return _requested.is_set()
 
 
+_depth = 0  # nested sigint_requests_stop blocks: the outermost installs and clears
+
+
 @contextlib.contextmanager
 def sigint_requests_stop():
-    """Within the block, SIGINT requests a stop (``requested()``, cleared on leaving) instead of raising; a
-    no-op off the main thread or where SIGINT is not Python's default handler (a sweep's
-    worker that ignores it)."""
-    _requested.clear()
-    if (threading.current_thread() is not threading.main_thread()
-            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
-        try:
-            yield
-        finally:
-            _requested.clear()
+    """Within the block, SIGINT requests a stop (``requested()``, cleared on leaving the
+    outermost block) instead of raising; a no-op off the main thread or where SIGINT is not
+    Python's default handler (a sweep's worker that ignores it)."""
+    global _depth
+    if _depth > 0:  # inside another block: its handler is in place
+        yield
         return
+    install = (threading.current_thread() is threading.main_thread()
+               and signal.getsignal(signal.SIGINT) is signal.default_int_handler)
 
     def handler(signum, frame):
         if _requested.is_set():
             raise KeyboardInterrupt
         _requested.set()
 
-    previous = signal.signal(signal.SIGINT, handler)
+    _requested.clear()
+    previous = signal.signal(signal.SIGINT, handler) if install else None
+    _depth += 1
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
+        _depth -= 1
+        if install:
+            signal.signal(signal.SIGINT, previous)
         _requested.clear()
 
 

@@ -26,15 +26,15 @@ def _start(args, cwd):
     return proc
 
 
-@pytest.mark.parametrize("settings", [["game.solver=snopt"], ["game.parallel_candidates=1"]],
+@pytest.mark.parametrize("args", [["--set", "game.solver=snopt"],  # a 30 s run
+                                  ["--agents", "6", "--set", "game.parallel_candidates=1"]],  # 15 s
                          ids=["snopt", "sqp-rti-with-a-worker"])
-def test_ctrl_c_ends_a_run_within_2_s_with_exit_130_and_its_metrics(tmp_path, settings):
+def test_ctrl_c_ends_a_run_within_2_s_with_exit_130_and_its_metrics(tmp_path, args):
     from drake_homogame.mcap_log import read_mcap
 
     out = tmp_path / "run"
-    proc = _start(["run", "--out", str(out), "--mcap", str(out / "run.mcap")]
-                  + [a for s in settings for a in ("--set", s)], tmp_path)
-    time.sleep(2.0)
+    proc = _start(["run", "--out", str(out), "--mcap", str(out / "run.mcap")] + args, tmp_path)
+    time.sleep(3.0)  # past building the diagram (and starting the worker): in the Simulator
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
@@ -42,9 +42,10 @@ def test_ctrl_c_ends_a_run_within_2_s_with_exit_130_and_its_metrics(tmp_path, se
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "interrupted" in err
     metrics = json.loads((out / "metrics.json").read_text())
-    assert 0.0 < metrics["sim_time"] < 40.0 and not metrics["success"]
+    assert metrics["sim_time"] < 40.0 and not metrics["success"]
     assert (out / "trajectories.csv").read_text().startswith("t,agent,x,y,theta")
     assert read_mcap(out / "run.mcap")["/R1/pose"]  # the log was closed properly
+    assert metrics["sim_time"] > 0.0
 
 
 def test_ctrl_c_stops_a_sweep_and_resume_finishes_it(tmp_path):
