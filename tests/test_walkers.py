@@ -104,6 +104,22 @@ def test_a_person_standing_near_the_crossing_does_not_stop_the_robots(solver):
     assert m["walker_collisions"] == 0 and m["min_walker_distance"] >= 0.9
 
 
+def test_four_robots_jammed_round_a_person_standing_in_the_crossing_get_out():
+    """The walkers benchmark's seed 5: a person stands in the middle of four robots' crossing;
+    they jam round it from t ~ 6 s and every candidate is infeasible. Braking (the paper
+    preset's fallback) leaves the jam standing to the time limit (335 failed ticks); with
+    NH-ORCA's step as the fallback they get apart and all four are home by ~20 s."""
+    from drake_homogame.scenarios import walker_scenario
+
+    scenario = walker_scenario(5)
+    assert scenario.num_agents == 5 and scenario.agents[4].scripted is not None
+    assert scenario.game.fallback == "nh-orca"
+    scenario.simulation.time_limit = 24.0
+    m = compute_metrics(simulate(scenario))
+    assert m["success"] and m["solver_failures"] > 0  # the jam happened, and was left
+    assert m["collisions"] == 0 and m["walker_collisions"] == 0
+
+
 def test_a_walker_walking_into_a_standing_robot_is_not_the_robots_collision():
     dt = 0.1
     times = dt * np.arange(30)
