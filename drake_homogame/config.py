@@ -136,8 +136,9 @@ class GameConfig:
     already closer: no closer than now); otherwise ``fallback``: ``nh-orca`` (the default
     since issue 16) applies NH-ORCA's step for the players (``orca`` settings), ``brake``
     (the paper preset's) brakes (``game/mpc.py``). With ``nh-orca``, while the homotopy
-    game's deadlock watch keeps its free candidate out and no class is feasible, NH-ORCA's
-    step drives at once (no replay of the jammed plan, no patient retries).
+    game's deadlock watch keeps its free candidate out, no class is feasible and the free
+    candidate's plan is the jam itself (its players short of their goals average under
+    0.1 m/s), NH-ORCA's step drives at once (no replay of the jammed plan, no retries).
 
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,

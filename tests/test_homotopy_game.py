@@ -284,13 +284,26 @@ class _FailsUnlessFree:
         return OcpSolution(False, -2, np.inf, X0, U0, 0.001, "stub")
 
 
-@pytest.mark.parametrize("fallback", ["brake", "nh-orca"])
-def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasible(crossing, fallback):
+def test_a_free_plan_that_stands_short_of_the_goals_is_a_jam(crossing):
+    game = HomotopyGame(crossing)
+    x, _ = _mid_crossing(crossing, 0.1)
+    T, dt, v = crossing.control.horizon, crossing.control.dt, crossing.control.v_ref
+    standing = np.repeat(x[:, None, :], T + 1, axis=1)
+    assert game._jammed(standing, x)
+    moving = standing.copy()
+    heading = (game.goals - x[:, :2]) / np.linalg.norm(game.goals - x[:, :2], axis=1)[:, None]
+    moving[:, :, :2] += heading[:, None, :] * v * dt * np.arange(T + 1)[None, :, None]
+    assert not game._jammed(moving, x)
+
+
+@pytest.mark.parametrize("fallback,jam", [("brake", True), ("nh-orca", False), ("nh-orca", True)])
+def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasible(crossing, fallback, jam):
     """The deadlock watch keeps the free candidate (the baseline's tick) out for stall_time so
-    a homotopy class can break a jam; if no class is feasible the tick is NH-ORCA's step
-    (game.fallback nh-orca: it gets the jam moving) or with ``brake`` the free candidate's,
-    and ticks not under the free candidate do not count towards a new stall (before, the
-    free candidate could stay out for good while every class failed)."""
+    a homotopy class can break a jam; if no class is feasible the tick is the free
+    candidate's, unless its plan is the jam itself (``_jammed``) and game.fallback is nh-orca:
+    then NH-ORCA's step gets the robots moving. Ticks not under the free candidate do not
+    count towards a new stall (before, the free candidate could stay out for good while every
+    class failed)."""
     from drake_homogame.game.mpc import escape_commands
 
     crossing.game.fallback = fallback
@@ -298,6 +311,7 @@ def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasi
     c = crossing.control
     plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
     game = HomotopyGame(crossing)
+    game._jammed = lambda states, x: jam
     _, memory, _ = game.step(x, game.initial_memory(), plan)
     m = game._packer.unpack(memory)
     m.update(free_blocked=[crossing.homotopy.stall_time], free_applied=[0.0],
@@ -306,7 +320,7 @@ def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasi
     game.solver.ocp = stub
     command, memory, diag = game.step(x, game._packer.pack(**m), plan)
     assert stub.calls >= 1  # the classes were tried
-    if fallback == "brake":
+    if fallback == "brake" or not jam:
         assert diag["solved"] == 1.0 and diag["failures"] == 0.0 and diag["selected"] == game.K
     else:
         assert diag["solved"] == 0.0 and diag["failures"] == 1.0

@@ -116,6 +116,7 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
+JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
 
 
 class HomotopyGame:
@@ -252,6 +253,15 @@ class HomotopyGame:
         return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
                 "watch_valid": [1.0]}
 
+    def _jammed(self, states: np.ndarray, x: np.ndarray) -> bool:
+        """A plan of the players (P, T+1, 3) in which those short of their goals move on
+        average slower than JAM_SPEED over the horizon: the jam the deadlock watch caught."""
+        away = np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+        if not np.any(away):
+            return False
+        moved = np.hypot(*(states[away, -1, :2] - x[away, :2]).T)
+        return float(moved.mean()) < JAM_SPEED * self.horizon * self.scenario.control.dt
+
     def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None):
         s = self.scenario
         K, S = self.K, self.slots
@@ -331,13 +341,15 @@ class HomotopyGame:
 
         escapes = s.game.fallback == "nh-orca"
         watching = self.free and K not in order  # the deadlock watch keeps the free candidate out
-        if watching and none_succeeded() and not escapes:
-            # but no class is feasible: the baseline's own tick (with its retry) rather than
-            # braking (with game.fallback nh-orca: NH-ORCA's step, below, gets the jam moving)
+        if watching and none_succeeded():
+            # but no class is feasible: the baseline's own tick (with its retry) rather than a
+            # fallback, unless (game.fallback nh-orca) its plan is the jam itself: then
+            # NH-ORCA's step (below) gets the robots moving
             cached, retry = self._cached(m, K, None, cache_age)
             order.append(K)
             tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True))
-            results.append(solve_candidate(self.ocp, *tasks[-1]))
+            free = solve_candidate(self.ocp, *tasks[-1])
+            results.append(None if escapes and free.success and self._jammed(free.states, x) else free)
         if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
             # every candidate failed: those warm-started are solved again from their references,
             # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
