@@ -385,7 +385,7 @@ class HomotopyGame:
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
                                  s.game.replay_tolerance, self._driven, obstacles,
                                  escape_commands(s, x_all, velocities, self.roles.players),
-                                 replay=not watching)
+                                 replay=not (watching and escapes))
             m_new = dict(m, **tick.memory.as_arrays(), **watch, free_applied=[0.0])
             if any(it is not None for it in iterates):
                 # SQP-RTI: the next tick continues from this tick's iterates, not last success's
