@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from . import interrupt
-from .config import CONTROLLERS, DEFAULT_SCENARIO, REPO_DIAGRAMS, ScenarioError, load_scenario
+from .config import CONTROLLERS, DEFAULT_SCENARIO, REPO_DIAGRAMS, ScenarioError, load_scenario, shipped_file
 from .config import scenario_path as resolve_scenario
 RENDERED_FORMATS = ("png", "svg", "pdf")  # homogame diagram --out: drawn by Graphviz's dot
 PRESET_HELP = ("apply a named configuration from diagrams/presets/ (or a file) before any --set, "
@@ -34,8 +34,8 @@ def write_trajectories_csv(result, path: Path) -> None:
 
 
 def _seeded(args) -> bool:
-    """``run`` of a seeded benchmark scenario: --seed, --agents or --walkers (seed 0 unless
-    --seed says otherwise), never beside a scenario file."""
+    """``run`` of a seeded benchmark scenario: --seed, --agents or --walkers (seed 0 and 3
+    agents unless said otherwise, filled into ``args``), never beside a scenario file."""
     flags = [f for f, given in (("--seed", getattr(args, "seed", None) is not None),
                                 ("--agents", getattr(args, "agents", None) is not None),
                                 ("--walkers", getattr(args, "walkers", False))) if given]
@@ -45,6 +45,8 @@ def _seeded(args) -> bool:
         raise ScenarioError(f"--agents: a --walkers scenario sets its own robots (2-4), got --agents {args.agents}")
     if flags and args.seed is None:
         args.seed = 0
+    if flags and not getattr(args, "walkers", False) and args.agents is None:
+        args.agents = 3
     return bool(flags)
 
 
@@ -52,17 +54,16 @@ def scenario_stem(args) -> str:
     """The name a run's output folder starts with: the file's stem, or the seeded scenario's."""
     if not _seeded(args):
         return resolve_scenario(args.scenario).stem
-    return f"walkers_seed{args.seed}" if args.walkers else f"random{3 if args.agents is None else args.agents}_seed{args.seed}"
+    return f"walkers_seed{args.seed}" if args.walkers else f"random{args.agents}_seed{args.seed}"
 
 
 def _load(args):
     if _seeded(args):
         from .scenarios import random_scenario, walker_scenario
-        agents = 3 if args.agents is None else args.agents
-        if agents < 2:
-            raise ScenarioError(f"--agents: need at least 2 agents, got {agents}")
+        if not args.walkers and args.agents < 2:
+            raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
         scenario = (walker_scenario(args.seed) if args.walkers
-                    else random_scenario(agents, args.seed))
+                    else random_scenario(args.agents, args.seed))
         if getattr(args, "controller", None):
             scenario.controller = args.controller
         return _overridden(scenario, args)
@@ -74,12 +75,9 @@ def _load(args):
 
 def resolve_preset(spec: str) -> Path:
     """A preset file, or the name of one in ``diagrams/presets/`` (with or without .yaml)."""
-    path = Path(spec)
+    path = shipped_file(spec, (REPO_DIAGRAMS / "presets",))
     if path.exists():
         return path
-    for candidate in (REPO_DIAGRAMS / "presets" / spec, REPO_DIAGRAMS / "presets" / f"{spec}.yaml"):
-        if candidate.exists():
-            return candidate
     known = ", ".join(sorted(p.stem for p in (REPO_DIAGRAMS / "presets").glob("*.yaml")))
     raise ScenarioError(f"--preset: no preset {spec!r} (known: {known})")
 

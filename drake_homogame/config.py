@@ -737,19 +737,24 @@ REPO_DIAGRAMS = Path(__file__).resolve().parent.parent / "diagrams"  # the shipp
 DEFAULT_SCENARIO = "three_robot_crossing"
 
 
-def scenario_path(spec: str | None = None) -> Path:
-    """A scenario file: ``spec`` if it exists, else the file of that name (with or without
-    .yaml) in the shipped ``diagrams/`` or ``diagrams/hardware/``; None is the default
-    scenario. ``load_scenario`` reports a name that is neither."""
-    spec = spec or DEFAULT_SCENARIO
+def shipped_file(spec: str, folders) -> Path:
+    """``spec`` if it is a path that exists, else the file of that name (with or without
+    .yaml) in the first of ``folders`` that has it, else ``Path(spec)`` (the caller reports it)."""
     path = Path(spec)
     if path.exists():
         return path
-    for folder in (REPO_DIAGRAMS, REPO_DIAGRAMS / "hardware"):
+    for folder in folders:
         for candidate in (folder / spec, folder / f"{spec}.yaml"):
             if candidate.is_file():
                 return candidate
     return path
+
+
+def scenario_path(spec: str | None = None) -> Path:
+    """A scenario file: ``spec``, or a name in the shipped ``diagrams/`` or
+    ``diagrams/hardware/`` (``shipped_file``); None is the default scenario.
+    ``load_scenario`` reports a name that is neither."""
+    return shipped_file(spec or DEFAULT_SCENARIO, (REPO_DIAGRAMS, REPO_DIAGRAMS / "hardware"))
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -241,7 +241,7 @@ class HomotopyGame:
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
         count, so the free candidate comes back after ``stall_time`` even if no class does."""
         dt, stall = self.scenario.control.dt, self.scenario.homotopy.stall_time
-        away = np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+        away = self._short_of_goals(x)
         was_free = m["free_applied"][0] > 0.5
         stalled = np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
@@ -253,10 +253,14 @@ class HomotopyGame:
         return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
                 "watch_valid": [1.0]}
 
+    def _short_of_goals(self, x: np.ndarray) -> np.ndarray:
+        """(P,) the players (states ``x``) farther from their goals than the goal tolerance."""
+        return np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+
     def _jammed(self, states: np.ndarray, x: np.ndarray) -> bool:
         """A plan of the players (P, T+1, 3) in which those short of their goals move on
         average slower than JAM_SPEED over the horizon: the jam the deadlock watch caught."""
-        away = np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
+        away = self._short_of_goals(x)
         if not np.any(away):
             return False
         moved = np.hypot(*(states[away, -1, :2] - x[away, :2]).T)

@@ -84,7 +84,7 @@ class FakeJackalLab:
         self.starts = {b.name: b.pose.copy() for b in bodies}
         self.fresh_sessions = fresh_sessions  # a client that closed cleanly ended its session
         self.sessions = 0
-        self._session_over = False
+        self._session_over = True  # no client yet: the next connection starts a session
         self._closing = False
         self.host, self.port = host, port
         self.physics_rate, self.pose_rate = physics_rate, pose_rate
@@ -193,7 +193,7 @@ class FakeJackalLab:
     def _handle(self, ws) -> None:
         conn = _Connection(ws)
         with self._lock:
-            if not self._connections and (self.sessions == 0 or self._session_over):
+            if not self._connections and self._session_over:
                 if self.fresh_sessions and self.sessions > 0:
                     self._reset_bodies()
                 self.sessions += 1
