@@ -12,8 +12,11 @@ import numpy as np
 
 def arc_lengths(path: np.ndarray) -> np.ndarray:
     """Cumulative arc length at each vertex of a polyline (M, 2)."""
-    d = np.diff(path, axis=0)
-    return np.concatenate(([0.0], np.cumsum(np.hypot(d[:, 0], d[:, 1]))))
+    path = np.asarray(path, dtype=float)
+    d = path[1:] - path[:-1]
+    out = np.zeros(len(path))
+    np.cumsum(np.hypot(d[:, 0], d[:, 1]), out=out[1:])
+    return out
 
 
 def path_progress(path: np.ndarray, point: np.ndarray) -> float:
@@ -31,14 +34,16 @@ def path_progress(path: np.ndarray, point: np.ndarray) -> float:
     return float(s[seg] + t[seg] * np.sqrt(denom[seg]))
 
 
-def points_at_arc_length(path: np.ndarray, s_query: np.ndarray) -> np.ndarray:
-    """Points of the polyline at arc lengths ``s_query`` (clamped to [0, length])."""
+def points_at_arc_length(path: np.ndarray, s_query: np.ndarray, s: np.ndarray | None = None) -> np.ndarray:
+    """Points of the polyline at arc lengths ``s_query`` (clamped to [0, length]); ``s``: its
+    ``arc_lengths`` if the caller has them."""
     path = np.asarray(path, dtype=float)
-    s = arc_lengths(path)
-    s_query = np.clip(np.asarray(s_query, dtype=float), 0.0, s[-1])
-    x = np.interp(s_query, s, path[:, 0])
-    y = np.interp(s_query, s, path[:, 1])
-    return np.stack([x, y], axis=-1)
+    s = arc_lengths(path) if s is None else s
+    s_query = np.minimum(np.maximum(np.asarray(s_query, dtype=float), 0.0), s[-1])
+    out = np.empty(s_query.shape + (2,))
+    out[..., 0] = np.interp(s_query, s, path[:, 0])
+    out[..., 1] = np.interp(s_query, s, path[:, 1])
+    return out
 
 
 def time_indexed_reference(path: np.ndarray, position: np.ndarray, v_ref: float,

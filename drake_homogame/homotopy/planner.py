@@ -85,9 +85,9 @@ def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     ab = (b - a)[..., None, :]
     ac = a[..., None, :] - c
     denom = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
-    t = np.clip(-np.sum(ac * ab, axis=-1) / denom, 0.0, 1.0)
+    t = np.minimum(np.maximum(-np.sum(ac * ab, axis=-1) / denom, 0.0), 1.0)
     closest = ac + t[..., None] * ab
-    return np.linalg.norm(closest, axis=-1)
+    return np.sqrt(closest[..., 0] * closest[..., 0] + closest[..., 1] * closest[..., 1])
 
 
 def _segments_cross(a, b, c, d) -> np.ndarray:
@@ -126,39 +126,45 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
         d = centers - q
         return bool(np.all(d[:, 0] ** 2 + d[:, 1] ** 2 >= (radii - 1e-12) ** 2))
 
+    # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
+    # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
+    # All 4 (N - 1) candidates at once, in the order j, (Q, G), (L, R).
+    origin = np.tile(np.array([p_i, goal]), (len(others), 1))            # (2(N-1), 2)
+    pj = np.repeat(centers, 2, axis=0)
+    d = pj - origin
+    d = d / np.maximum(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), 1e-12)[:, None]
+    perp = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    offset = np.array([1.0, -1.0]) * params.node_offset
+    cand = (pj[:, None, :] + offset[None, :, None] * perp[:, None, :]).reshape(-1, 2)
+    gap = centers[None, :, :] - cand[:, None, :]
+    is_clear = np.all(gap[..., 0] ** 2 + gap[..., 1] ** 2 >= (radii - 1e-12) ** 2, axis=1)
     nodes, labels, composite = [p_i, goal], ["start", "goal"], set()
-    for j in others:
-        # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
-        # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
-        for tag, origin in (("Q", p_i), ("G", goal)):
-            d = positions[j] - origin
-            d = d / max(np.linalg.norm(d), 1e-12)
-            perp = np.array([-d[1], d[0]])
-            for side, sign in (("L", 1.0), ("R", -1.0)):
-                q = positions[j] + sign * params.node_offset * perp
-                if clear(q):
-                    nodes.append(q); labels.append(f"{tag}_{j}{side}")
-                    continue
-                # The nearest agent k (not i, j) whose disk holds q: try the midpoint of j and k.
-                inside = [k for k in others if k != j and
-                          np.linalg.norm(positions[k] - q) < radius_of[k] - 1e-12]
-                if not inside:
-                    continue
-                k = min(inside, key=lambda k: np.linalg.norm(positions[k] - q))
-                alt = 0.5 * (positions[j] + positions[k])
-                if clear(alt):
-                    nodes.append(alt); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
-                else:
-                    composite.add((min(j, k), max(j, k)))
+    for n, q in enumerate(cand):
+        j = others[n // 4]
+        if is_clear[n]:
+            nodes.append(q); labels.append(f"{'QG'[n // 2 % 2]}_{j}{'LR'[n % 2]}")
+            continue
+        # The nearest agent k (not i, j) whose disk holds q: try the midpoint of j and k.
+        inside = [k for k in others if k != j and
+                  np.linalg.norm(positions[k] - q) < radius_of[k] - 1e-12]
+        if not inside:
+            continue
+        k = min(inside, key=lambda k: np.linalg.norm(positions[k] - q))
+        alt = 0.5 * (positions[j] + positions[k])
+        if clear(alt):
+            nodes.append(alt); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
+        else:
+            composite.add((min(j, k), max(j, k)))
     nodes = np.array(nodes)
-    # Duplicate alt nodes (from j's and k's side) add nothing.
-    _, keep = np.unique(np.round(nodes, 9), axis=0, return_index=True)
-    keep = np.sort(keep)
+    # Duplicate alt nodes (from j's and k's side) add nothing: keep each first occurrence.
+    seen, keep = set(), []
+    for n, row in enumerate(map(tuple, np.round(nodes, 9).tolist())):
+        if row not in seen:
+            seen.add(row); keep.append(n)
     nodes, labels = nodes[keep], tuple(labels[n] for n in keep)
 
     a = nodes[:, None, :]
     b = nodes[None, :, :]
-    a, b = np.broadcast_arrays(a, b)
     dist = _segment_point_distance(a, b, centers)
     edges = np.all(dist >= radii - 1e-9, axis=-1)
     for j, k in composite:
@@ -179,9 +185,10 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
     tri = np.rint((A[0][:, None, :] + A - A[0][None, :, :]) / (2 * np.pi)).astype(np.int64)
     C = 3 ** m
     digits = (np.arange(C)[:, None] // 3 ** np.arange(m)) % 3 - 1                 # (C, m)
-    powers = 3 ** np.arange(m)
-    zero = int(np.sum(powers))  # all digits 0 -> (0+1) * 3^k summed
-    seg_len = np.linalg.norm(nodes[:, None, :] - nodes[None, :, :], axis=-1)
+    step_c = tri @ (3 ** np.arange(m))   # (V, V): an edge's change of the class index
+    zero = (C - 1) // 2  # all digits 0 -> (0+1) * 3^k summed
+    delta = nodes[:, None, :] - nodes[None, :, :]
+    seg_len = np.sqrt(delta[..., 0] * delta[..., 0] + delta[..., 1] * delta[..., 1])
 
     dist = np.full((V, C), np.inf)
     pred = np.full((V, C, 2), -1, dtype=np.int64)
@@ -193,20 +200,24 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
         if us.size == 0:
             break
         frontier[:] = False
-        vs = np.nonzero(edges[us].any(axis=0))[0]
+        out_edges = edges[us]
+        vs = np.nonzero(out_edges.any(axis=0))[0]
         # Candidate transitions (state, v): shape (F, len(vs)).
-        ok = edges[us][:, vs]
+        ok = out_edges[:, vs]
         new_digits = digits[cs][:, None, :] + tri[us][:, vs, :]
         ok &= np.all(np.abs(new_digits) <= 1, axis=-1)
         f_idx, v_idx = np.nonzero(ok)
         if f_idx.size == 0:
             break
         target_v = vs[v_idx]
-        target_c = ((new_digits[f_idx, v_idx] + 1) @ powers)
+        target_c = cs[f_idx] + step_c[us[f_idx], target_v]
         cand = dist[us[f_idx], cs[f_idx]] + seg_len[us[f_idx], target_v]
-        order = np.argsort(cand, kind="stable")
-        key = target_v[order] * C + target_c[order]
-        _, first = np.unique(key, return_index=True)
+        # Per target state, the cheapest transition (ties: the first); states in key order.
+        key = target_v * C + target_c
+        order = np.lexsort((cand, key))
+        sorted_key = key[order]
+        first = np.ones(len(order), bool)
+        first[1:] = sorted_key[1:] != sorted_key[:-1]
         best = order[first]
         tv, tc, tl = target_v[best], target_c[best], cand[best]
         better = tl < dist[tv, tc] - 1e-12
@@ -230,7 +241,7 @@ def _discretize(curve: np.ndarray, step: float) -> np.ndarray:
     """Points every ``step`` of arc length along a dense curve, ending exactly at its end."""
     s = arc_lengths(curve)
     samples = np.arange(0.0, s[-1], step)
-    pts = points_at_arc_length(curve, samples)
+    pts = points_at_arc_length(curve, samples, s)
     if s[-1] - samples[-1] > 1e-9:
         pts = np.vstack([pts, curve[-1]])
     return pts
@@ -238,8 +249,9 @@ def _discretize(curve: np.ndarray, step: float) -> np.ndarray:
 
 def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigma: float) -> np.ndarray | None:
     """B-spline fit of the polyline (RMS deviation ~ sigma), discretized; None if degenerate."""
-    length = arc_lengths(polyline)[-1]
-    dense = points_at_arc_length(polyline, np.linspace(0.0, length, max(8, int(length / 0.25) + 1)))
+    s = arc_lengths(polyline)
+    length = s[-1]
+    dense = points_at_arc_length(polyline, np.linspace(0.0, length, max(8, int(length / 0.25) + 1)), s)
     w = np.ones(len(dense))
     w[0] = w[-1] = 1e3
     try:
@@ -281,7 +293,8 @@ def _discretize_by_chord(polyline: np.ndarray, step: float) -> np.ndarray:
 
 
 def _spacing_ok(pts: np.ndarray, step: float, rtol: float = 0.01) -> bool:
-    chords = np.linalg.norm(np.diff(pts[:-1], axis=0), axis=1)
+    d = pts[1:-1] - pts[:-2]
+    chords = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     return bool(np.all(np.abs(chords - step) <= rtol * step))
 
 
@@ -301,7 +314,8 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
             if pts is None:
                 break
             if len(centers):
-                d = np.linalg.norm(pts[:, None, :] - centers[None], axis=-1)
+                gap = pts[:, None, :] - centers[None]
+                d = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
                 if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, centers), codes)):
                     continue
             if _spacing_ok(pts, step):
@@ -325,9 +339,10 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
     classes = {}
     for _, node_ids in _class_search(graph, centers, params.max_path_edges).items():
         polyline = graph.nodes[node_ids]
-        if len(centers) and np.any(np.abs(swept_angles(polyline, centers)) >= 2 * np.pi - 1e-9):
+        swept = swept_angles(polyline, centers)
+        if np.any(np.abs(swept) >= 2 * np.pi - 1e-9):
             continue  # a full loop around an obstacle: never a sensible strategy
-        codes = winding_codes(polyline, centers) if len(centers) else np.zeros(0, int)
+        codes = winding_codes(polyline, centers, swept) if len(centers) else np.zeros(0, int)
         key = tuple(int(c) for c in codes)
         if key not in classes:  # two search classes can meet under the on-segment rule
             classes[key] = (polyline, codes, float(arc_lengths(polyline)[-1]))

@@ -57,7 +57,7 @@ class JointCandidate:
 
 def resample_by_time(points: np.ndarray, times: np.ndarray, dt: float) -> np.ndarray:
     """Position at each time of ``times`` for a path whose k-th point is reached at k dt."""
-    k = np.clip(times / dt, 0.0, len(points) - 1)
+    k = np.minimum(np.maximum(times / dt, 0.0), len(points) - 1)
     lo = np.floor(k).astype(int)
     hi = np.minimum(lo + 1, len(points) - 1)
     w = (k - lo)[:, None]
@@ -66,8 +66,8 @@ def resample_by_time(points: np.ndarray, times: np.ndarray, dt: float) -> np.nda
 
 def path_features(resampled: np.ndarray) -> tuple[float, float]:
     """(length, smoothness) of one resampled path (P, 2)."""
-    seg = np.diff(resampled, axis=0)
-    lengths = np.linalg.norm(seg, axis=1)
+    seg = resampled[1:] - resampled[:-1]
+    lengths = np.sqrt(seg[:, 0] * seg[:, 0] + seg[:, 1] * seg[:, 1])
     moving = seg[lengths > 1e-9]
     if len(moving) < 2:
         return float(lengths.sum()), 0.0
@@ -188,18 +188,21 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
             idx, sc = idx[part], sc[part]
         keep_idx, keep_score = idx, sc
     order = np.lexsort((keep_idx, keep_score))[:k]
-    out = []
-    for n in order:
-        flat = np.array([keep_idx[n]])
-        choice = tuple(int(c[0]) for c in np.unravel_index(flat, tables.counts))
-        score, prox = _score_chunk(tables, params, flat)
-        out.append(JointCandidate(
-            paths=tuple(per_agent[i][c] for i, c in enumerate(choice)),
-            score=float(score[0]), choice=choice,
-            length=float(sum(tables.length[i][c] for i, c in enumerate(choice))),
-            proximity=float(prox[0]),
-            smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice)))))
-    return out
+    choices = np.transpose(np.unravel_index(keep_idx[order], tables.counts))
+    return _candidates(per_agent, tables, params, [tuple(int(c) for c in row) for row in choices])
+
+
+def _candidates(per_agent, tables: ScoringTables, params: PrefilterConfig, choices) -> list[JointCandidate]:
+    """The JointCandidates of ``choices`` (a path index per agent each), scored together."""
+    if not choices:
+        return []
+    score, prox = _score_chunk(tables, params, np.ravel_multi_index(np.transpose(choices), tables.counts))
+    return [JointCandidate(
+        paths=tuple(per_agent[i][c] for i, c in enumerate(choice)), score=float(score[n]),
+        choice=choice, length=float(sum(tables.length[i][c] for i, c in enumerate(choice))),
+        proximity=float(prox[n]),
+        smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice))))
+        for n, choice in enumerate(choices)]
 
 
 def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
@@ -255,13 +258,4 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
             m = masks_with(choice, masks, i, c)
             new_choice = choice + (c,)
             heapq.heappush(heap, (score(b, m) + rest[i + 1], new_choice + pad[i + 1:], new_choice, b, m))
-    result = []
-    for choice in out:
-        flat = np.array([np.ravel_multi_index(choice, tables.counts)])
-        s, prox = _score_chunk(tables, params, flat)
-        result.append(JointCandidate(
-            paths=tuple(per_agent[i][c] for i, c in enumerate(choice)), score=float(s[0]),
-            choice=choice, length=float(sum(tables.length[i][c] for i, c in enumerate(choice))),
-            proximity=float(prox[0]),
-            smoothness=float(sum(tables.smooth[i][c] for i, c in enumerate(choice)))))
-    return result
+    return _candidates(per_agent, tables, params, out)

@@ -46,15 +46,17 @@ def on_segment(s: np.ndarray, g: np.ndarray, centers: np.ndarray, tol: float = O
     """Whether each center lies on the segment s -> g."""
     d = g - s
     length2 = max(float(d @ d), 1e-300)
-    t = np.clip((centers - s) @ d / length2, 0.0, 1.0)
-    return np.linalg.norm(s + t[:, None] * d - centers, axis=1) <= tol
+    t = np.minimum(np.maximum((centers - s) @ d / length2, 0.0), 1.0)
+    gap = s + t[:, None] * d - centers
+    return np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1]) <= tol
 
 
-def winding_codes(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """H-signature entries (CW = -1, S = 0, CCW = +1) of a polyline w.r.t. each center."""
+def winding_codes(path: np.ndarray, centers: np.ndarray, swept: np.ndarray | None = None) -> np.ndarray:
+    """H-signature entries (CW = -1, S = 0, CCW = +1) of a polyline w.r.t. each center
+    (``swept``: its ``swept_angles`` if the caller has them)."""
     path = np.asarray(path, dtype=float)
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
-    swept = swept_angles(path, centers)
+    swept = swept_angles(path, centers) if swept is None else swept
     straight = segment_angles(path[0], path[-1], centers)
     codes = np.rint((swept - straight) / (2.0 * np.pi)).astype(int)
     return codes_with_on_segment_rule(codes, swept, on_segment(path[0], path[-1], centers))
@@ -62,7 +64,7 @@ def winding_codes(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
 
 def codes_with_on_segment_rule(codes: np.ndarray, swept: np.ndarray, degenerate: np.ndarray) -> np.ndarray:
     """Clip to {-1, 0, 1}; for centers on the straight segment, the side the path passes on."""
-    codes = np.clip(codes, -1, 1)
+    codes = np.minimum(np.maximum(codes, -1), 1)
     return np.where(degenerate, np.where(swept > 0, CCW, CW), codes)
 
 
