@@ -19,8 +19,9 @@ def arc_lengths(path: np.ndarray) -> np.ndarray:
     return out
 
 
-def path_progress(path: np.ndarray, point: np.ndarray) -> float:
-    """Arc length of the point of the polyline closest to ``point``."""
+def path_progress(path: np.ndarray, point: np.ndarray, s: np.ndarray | None = None) -> float:
+    """Arc length of the point of the polyline closest to ``point`` (``s``: its
+    ``arc_lengths`` if the caller has them)."""
     path = np.asarray(path, dtype=float)
     if len(path) == 1:
         return 0.0
@@ -30,7 +31,7 @@ def path_progress(path: np.ndarray, point: np.ndarray) -> float:
     t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
     closest = a + t[:, None] * ab
     seg = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
-    s = arc_lengths(path)
+    s = arc_lengths(path) if s is None else s
     return float(s[seg] + t[seg] * np.sqrt(denom[seg]))
 
 

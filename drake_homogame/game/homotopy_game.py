@@ -51,7 +51,8 @@ def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | 
 
 def path_left(points: np.ndarray, position: np.ndarray) -> float:
     """Arc length [m] of a candidate path (its points) beyond ``position``'s progress along it."""
-    return float(arc_lengths(points)[-1] - path_progress(points, position))
+    s = arc_lengths(points)
+    return float(s[-1] - path_progress(points, position, s))
 
 
 def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_tolerance: float) -> np.ndarray:
@@ -310,16 +311,23 @@ class HomotopyGame:
             for k in order:
                 penalties[k] += lam * float((k == K) != was_free)
 
+        scored = {}  # k: (solution, its score); cannot_win asks again for the same ones
+
         def score(k, sol) -> float:
             """The selection score: Phi_h + lambda (the paper), or the summed arrival times +
             lambda; the free candidate's penalty from the class its solution realizes."""
+            if k in scored and scored[k][0] is sol:
+                return scored[k][1]
             if classes[k] is None:
                 classes[k] = self.realized_class(sol.states, x_all, seen)
                 penalties[k] += switching_penalty(classes[k], previous_class, available, lam)
             if by_arrival:  # keeping clear of the predicted agents first (the soft rows' intrusion)
-                return (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol)))
-                        + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
-            return sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
+                value = (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol)))
+                         + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
+            else:
+                value = sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
+            scored[k] = (sol, value)
+            return value
 
         def cannot_win(n, earlier):
             """Its penalty plus its score's lower bound (Phi_h >= 0, or the arrival times'
