@@ -6,26 +6,59 @@ from __future__ import annotations
 import json
 from itertools import combinations
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 
 TIMING_FIELDS = ("planner_ms", "prefilter_ms", "game_ms", "orca_ms", "total_ms")
 
 
+def pairs(num_agents: int) -> list[tuple[int, int]]:
+    """The agent pairs (i < j), in the column order of ``pair_distances``."""
+    return list(combinations(range(num_agents), 2))
+
+
 def pair_distances(states: np.ndarray) -> np.ndarray:
     """Centre distances (S, pairs) from states (S, N, 3)."""
-    pairs = list(combinations(range(states.shape[1]), 2))
-    if not pairs:
+    ij = pairs(states.shape[1])
+    if not ij:
         return np.zeros((len(states), 0))
     return np.stack([np.linalg.norm(states[:, i, :2] - states[:, j, :2], axis=1)
-                     for i, j in pairs], axis=1)
+                     for i, j in ij], axis=1)
+
+
+def _contacts(inside: np.ndarray) -> list[tuple[int, int]]:
+    """The runs (first, end) of True in ``inside`` (S,)."""
+    starts = np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
+    return [(int(k0), int(k0 + np.argmax(~inside[k0:])) if not inside[k0:].all() else len(inside))
+            for k0 in starts]
+
+
+def collision_events(times: np.ndarray, states: np.ndarray, robot_radius: float) -> list[dict]:
+    """Every contact of a pair (centre distance < 2 r), at its closest instant:
+    ``{"pair": (i, j), "index": k, "time": t, "distance": d}`` (k: the sample), in time order."""
+    d = pair_distances(states)
+    events = []
+    for p, (i, j) in enumerate(pairs(states.shape[1])):
+        for k0, k1 in _contacts(d[:, p] < 2.0 * robot_radius):
+            k = k0 + int(np.argmin(d[k0:k1, p]))
+            events.append({"pair": (i, j), "index": k, "time": float(times[k]), "distance": float(d[k, p])})
+    return sorted(events, key=lambda e: e["time"])
 
 
 def count_collisions(states: np.ndarray, robot_radius: float) -> int:
     """Number of times a pair of robots comes into contact (centre distance < 2 r)."""
-    inside = pair_distances(states) < 2.0 * robot_radius
-    entering = inside & ~np.vstack([np.zeros((1, inside.shape[1]), bool), inside[:-1]])
-    return int(np.count_nonzero(entering))
+    return len(collision_events(np.arange(len(states)), states, robot_radius))
+
+
+def closest_approach(times: np.ndarray, states: np.ndarray) -> Optional[dict]:
+    """The closest any pair came, as in ``collision_events`` (None: one agent)."""
+    d = pair_distances(states)
+    if not d.size:
+        return None
+    k, p = np.unravel_index(int(np.argmin(d)), d.shape)
+    return {"pair": pairs(states.shape[1])[p], "index": int(k), "time": float(times[k]),
+            "distance": float(d[k, p])}
 
 
 CAUSED_SPEED = 0.05  # m/s: a robot closing in faster than this at a collision's closest approach caused it
@@ -48,10 +81,7 @@ def walker_contacts(times: np.ndarray, states: np.ndarray, driven, robot_radius:
             gap = states[:, w, :2] - states[:, r, :2]
             d = np.hypot(gap[:, 0], gap[:, 1])
             closest = min(closest, float(d.min()))
-            inside = d < 2.0 * robot_radius
-            starts = np.flatnonzero(inside & ~np.concatenate([[False], inside[:-1]]))
-            for k0 in starts:
-                k1 = k0 + int(np.argmax(~inside[k0:])) if not inside[k0:].all() else len(d)
+            for k0, k1 in _contacts(d < 2.0 * robot_radius):
                 k = k0 + int(np.argmin(d[k0:k1]))
                 towards = float(velocity[k, r] @ gap[k] / max(d[k], 1e-9))
                 out["walker_collisions"] += 1
@@ -95,6 +125,7 @@ def compute_metrics(result) -> dict:
     failures = int(diag["failures"][-1]) if "failures" in diag and len(diag["failures"]) else 0
     rational = [a for a, d in zip(agents, driven) if d]
     metrics = {
+        **({"scenario": result.name} if getattr(result, "name", "") else {}),
         "controller": result.controller,
         "success": bool(all(a["reached"] for a in rational) and collisions == 0),
         "collisions": collisions,
