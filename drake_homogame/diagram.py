@@ -7,7 +7,9 @@
     controller ``command`` ──► safety_filter ──► command_demux ──► each robot's ``command``
                                  (a scripted agent's robot takes its ScriptedAgent's command)
     robots' ``status`` ──► plant_status_mux
-    joint state, commands, controller diagnostics ──► VectorLogSinks at dt (and McapLogger)
+    joint state, commands, controller diagnostics ──► VectorLogSinks at dt
+    the same, the planner's plan and the controller's plan_prediction ──► McapLogger and
+                                 MeshcatRunVisualizer (TickObservers), when asked for
 
 A robot is a ``UnicycleRobot`` (simulation) or a ``JackalInterface`` (hardware, when a
 ``JackalFleet`` is given); both have the ports ``command``, ``state`` and ``status``, and
@@ -92,11 +94,12 @@ def close_workers(handles: DiagramHandles) -> None:
         pool.close()
 
 
-def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> DiagramHandles:
+def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None, scene=None) -> DiagramHandles:
     """Wire robots, scripted agents, the controller and loggers for ``scenario``.
 
     ``fleet`` (a connected ``hardware.fleet.JackalFleet``) puts the real robots in place of
-    the simulated ones; ``log`` (an ``McapRunLog``) adds an ``McapLogger``."""
+    the simulated ones; ``log`` (an ``McapRunLog``) adds an ``McapLogger``, ``scene`` (a
+    ``meshcat_view.RunScene``) a ``MeshcatRunVisualizer``."""
     N, dt = scenario.num_agents, scenario.control.dt
     builder = DiagramBuilder()
     controller = builder.AddNamedSystem(
@@ -115,6 +118,7 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
         builder.Connect(predictor.GetOutputPort("velocities"), safety.GetInputPort("velocities"))
         applied = safety.GetOutputPort("command")
     builder.Connect(applied, demux.get_input_port(0))
+    planner = None
     if controller.HasInputPort("velocities"):
         builder.Connect(predictor.GetOutputPort("velocities"), controller.GetInputPort("velocities"))
     if controller.HasInputPort("plan"):
@@ -155,12 +159,24 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None) -> 
         controller.GetOutputPort("diagnostics"), status_mux.get_output_port(0))))
     for name, port in outputs.items():
         builder.ExportOutput(port, name)
+    observed = dict(outputs)  # what the TickObservers may read
+    if planner is not None:
+        observed["plan"] = planner.GetOutputPort("plan")
+    if controller.HasOutputPort("plan_prediction"):
+        observed["plan_prediction"] = controller.GetOutputPort("plan_prediction")
+    observers = []
     if log is not None:
         from .systems.mcap_logger import McapLogger
-        mcap = builder.AddNamedSystem("mcap_logger", McapLogger(
-            scenario, controller.diagnostic_fields, log))
-        for name, port in outputs.items():
-            builder.Connect(port, mcap.GetInputPort(name))
+        observers.append(("mcap_logger", McapLogger(scenario, controller.diagnostic_fields, log)))
+    if scene is not None:
+        from .systems.meshcat_visualizer import MeshcatRunVisualizer
+        observers.append(("meshcat_visualizer", MeshcatRunVisualizer(
+            scenario, controller.diagnostic_fields, scene)))
+    for name, system in observers:
+        system = builder.AddNamedSystem(name, system)
+        for port_name, port in observed.items():
+            if system.HasInputPort(port_name):
+                builder.Connect(port, system.GetInputPort(port_name))
     diagram = builder.Build()
     diagram.set_name(f"homogame_{scenario.controller}")
     return DiagramHandles(diagram, controller, robots, state_logger, command_logger,
@@ -182,6 +198,7 @@ class SimulationResult:
     sim_time: float
     termination: str = "time limit"  # or "goals reached", "interrupted" (Ctrl-C)
     safety_stops: tuple = (0, 0)     # the SafetyFilter's proximity and predicted stops
+    name: str = ""                   # the scenario's name (its file's stem), for titles
 
 
 def goals_reached(scenario: Scenario, joint_state: np.ndarray) -> bool:
@@ -270,14 +287,15 @@ def simulate(scenario: Scenario, handles: Optional[DiagramHandles] = None,
         safety_stops=stops)
 
 
-def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) -> SimulationResult:
+def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None, scene=None) -> SimulationResult:
     """The scenario on the real robots of ``scenario.plant``, in real time.
 
     Connects (``JackalFleet.connect``: raises FleetError when the server or a VICON subject
     is missing), builds the hardware diagram with an MCAP log at ``log_path``, arms and runs.
     However the run ends (goals, time limit, Ctrl-C, an exception) every robot gets zeros and
     the MCAP file is finished (a failed connection leaves none). While it runs, SIGUSR1
-    (``kill -USR1 PID``) or Enter on the terminal re-arms after a latched fault."""
+    (``kill -USR1 PID``) or Enter on the terminal re-arms after a latched fault. ``scene``
+    (a ``meshcat_view.RunScene``) shows the run in Meshcat."""
     from .hardware.fleet import JackalFleet, operator_rearm
     from .mcap_log import McapRunLog
 
@@ -286,7 +304,7 @@ def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) ->
         with McapRunLog(log_path) as log, JackalFleet(scenario, log=log) as fleet:
             fleet.connect()
             connected = True
-            handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log)
+            handles = build_diagram(scenario, controller=controller, fleet=fleet, log=log, scene=scene)
             restore = operator_rearm(fleet)
             try:
                 fleet.start()
@@ -299,26 +317,29 @@ def run_on_jackals(scenario: Scenario, log_path: str | Path, controller=None) ->
             Path(log_path).unlink(missing_ok=True)
 
 
-def run_scenario(scenario: Scenario, out: Optional[Path] = None,
-                 mcap: Optional[Path] = None, hardware: bool = False) -> SimulationResult:
+def run_scenario(scenario: Scenario, out: Optional[Path] = None, mcap: Optional[Path] = None,
+                 hardware: bool = False, scene=None, realtime_rate: float = 0.0) -> SimulationResult:
     """Simulate; with ``hardware=True`` drive the robots of the scenario's ``plant`` instead
-    (its MCAP log goes to ``out / plant.log``). ``mcap`` also logs a simulation. Real robots
-    move only on that explicit request: a scenario with a plant section simulates otherwise."""
+    (its MCAP log goes to ``out / plant.log``). ``mcap`` also logs a simulation, ``scene`` (a
+    ``meshcat_view.RunScene``) shows it in Meshcat, ``realtime_rate`` > 0 paces it. Real
+    robots move only on that explicit request: a scenario with a plant section simulates
+    otherwise."""
     if hardware:
         if scenario.plant is None:
             raise ValueError("run_scenario(hardware=True): the scenario has no plant section")
         log = Path(scenario.plant.log)
-        return run_on_jackals(scenario, log if log.is_absolute() or out is None else out / log)
+        return run_on_jackals(scenario, log if log.is_absolute() or out is None else out / log,
+                              scene=scene)
     if scenario.plant is not None:
         import copy
         scenario = copy.copy(scenario)
         scenario.plant = None
-    if mcap is None:
-        return simulate(scenario)
+    from contextlib import nullcontext
+
     from .mcap_log import McapRunLog
-    with McapRunLog(mcap) as log:
-        handles = build_diagram(scenario, log=log)
+    with McapRunLog(mcap) if mcap is not None else nullcontext() as log:
+        handles = build_diagram(scenario, log=log, scene=scene)
         try:
-            return simulate(scenario, handles)
+            return simulate(scenario, handles, realtime_rate)
         finally:
             close_workers(handles)
