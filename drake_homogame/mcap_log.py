@@ -1,4 +1,5 @@
-"""MCAP run logs (issue 7): JSON messages on JSON-schema channels, which Foxglove reads directly.
+"""MCAP run logs (issue 7): JSON messages on JSON-schema channels, which Foxglove reads directly,
+and (issue 18) Foxglove's well-known protobuf messages for its 3D panel (``foxglove_scene``).
 
 Topics: ``/<agent>/pose`` (the joint state each tick), ``/<agent>/command`` (the controller's
 command), ``/<agent>/status`` (plant status), ``/game/homotopy`` (the selected joint class);
@@ -64,24 +65,37 @@ class McapRunLog:
         """Seconds since the log was opened (the ``t`` of messages written off the Simulator)."""
         return time.monotonic() - self._start
 
+    def stamp_ns(self, t: float) -> int:
+        """The log time [ns] of a message at ``t``."""
+        return self._origin_ns + int(round(t * 1e9))
+
     def write(self, topic: str, schema: str, message: dict) -> None:
         """Append ``message`` (with its ``t`` [s]) on ``topic``; ignored once closed."""
         t = float(message.get("t", self.now()))
         data = json.dumps({k: _finite(float(v) if hasattr(v, "dtype") else v)
                            for k, v in message.items()}).encode()
+        body = {"type": "object", "title": schema, "properties": {"t": _NUMBER, **SCHEMAS[schema]}}
+        self._add(topic, schema, "jsonschema", lambda: json.dumps(body).encode(), "json", data, t)
+
+    def write_foxglove(self, topic: str, message, t: float) -> None:
+        """Append a ``foxglove.messages`` message (protobuf, its schema from the SDK) at ``t`` [s]."""
+        schema = type(message).get_schema()
+        self._add(topic, schema.name, schema.encoding, lambda: bytes(schema.data), schema.encoding,
+                  message.encode(), t)
+
+    def _add(self, topic: str, schema: str, schema_encoding: str, schema_data, encoding: str,
+             data: bytes, t: float) -> None:
         with self._lock:
             if self.closed:
                 return
             channel = self._channels.get(topic)
             if channel is None:
                 if schema not in self._schemas:
-                    body = {"type": "object", "title": schema,
-                            "properties": {"t": _NUMBER, **SCHEMAS[schema]}}
                     self._schemas[schema] = self._writer.register_schema(
-                        name=schema, encoding="jsonschema", data=json.dumps(body).encode())
+                        name=schema, encoding=schema_encoding, data=schema_data())
                 channel = self._channels[topic] = self._writer.register_channel(
-                    topic=topic, message_encoding="json", schema_id=self._schemas[schema])
-            stamp = self._origin_ns + int(t * 1e9)
+                    topic=topic, message_encoding=encoding, schema_id=self._schemas[schema])
+            stamp = self.stamp_ns(t)
             self._writer.add_message(channel_id=channel, log_time=stamp, data=data,
                                      publish_time=stamp)
             self.messages += 1
@@ -103,12 +117,32 @@ class McapRunLog:
         self.close()
 
 
-def read_mcap(path: str | Path) -> dict[str, list[dict]]:
-    """Every message of an MCAP run log, decoded: topic -> list of dicts, in log-time order."""
+def _protobuf_decoder(schema):
+    """A function bytes -> dict for a protobuf channel, from the FileDescriptorSet in its
+    schema (as Foxglove reads it; needs the ``protobuf`` package)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, json_format, message_factory
+
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
+    return lambda data: json_format.MessageToDict(cls.FromString(data))
+
+
+def read_mcap(path: str | Path, foxglove: bool = False) -> dict[str, list[dict]]:
+    """Every message of an MCAP run log, decoded: topic -> list of dicts, in log-time order.
+    The JSON channels only, unless ``foxglove`` (then the protobuf ones too, decoded with
+    their own schemas: needs the ``protobuf`` package)."""
     from mcap.reader import make_reader
 
     out: dict[str, list[dict]] = {}
+    decoders: dict = {}
     with open(path, "rb") as f:
-        for _schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
-            out.setdefault(channel.topic, []).append(json.loads(message.data))
+        for schema, channel, message in make_reader(f).iter_messages(log_time_order=True):
+            if channel.message_encoding == "json":
+                out.setdefault(channel.topic, []).append(json.loads(message.data))
+            elif foxglove and channel.message_encoding == "protobuf":
+                if schema.id not in decoders:
+                    decoders[schema.id] = _protobuf_decoder(schema)
+                out.setdefault(channel.topic, []).append(decoders[schema.id](message.data))
     return out
