@@ -8,7 +8,6 @@ first, plots last, so a failing plot loses nothing already computed.
 from __future__ import annotations
 
 import argparse
-import csv
 import os
 import signal
 import sys
@@ -20,17 +19,6 @@ from .config import scenario_path as resolve_scenario
 RENDERED_FORMATS = ("png", "svg", "pdf")  # homogame diagram --out: drawn by Graphviz's dot
 PRESET_HELP = ("apply a named configuration from diagrams/presets/ (or a file) before any --set, "
                "e.g. paper: the method as published")
-
-
-def write_trajectories_csv(result, path: Path) -> None:
-    """One row per sample and agent: t, agent, x, y, theta."""
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(["t", "agent", "x", "y", "theta"])
-        for k, t in enumerate(result.times):
-            for n, agent in enumerate(result.scenario.agents):
-                x, y, th = result.states[k, n]
-                w.writerow([f"{t:.3f}", agent.name, f"{x:.5f}", f"{y:.5f}", f"{th:.5f}"])
 
 
 def _seeded(args) -> bool:
@@ -95,19 +83,55 @@ def _overridden(scenario, args):
     return apply_overrides(scenario, overrides(args))
 
 
-def _run_and_save(scenario, out: Path, mcap: Path | None = None, hardware: bool = False):
-    """Simulate (or, ``hardware``, run on the robots of ``scenario.plant``); write
-    metrics.json and trajectories.csv (before any plot); print the table."""
+def _run_and_save(scenario, out: Path, name: str, mcap: Path | None = None, hardware: bool = False,
+                  scene=None, realtime_rate: float = 0.0):
+    """Simulate (or, ``hardware``, run on the robots of ``scenario.plant``); write the run's
+    files (``run_files.write_run``, before any plot); print the table."""
     from .diagram import run_scenario
-    from .metrics import compute_metrics, format_metrics_table, write_metrics
+    from .metrics import compute_metrics, format_metrics_table
+    from .run_files import write_run
 
     out.mkdir(parents=True, exist_ok=True)
-    result = run_scenario(scenario, out, mcap, hardware=hardware)
+    result = run_scenario(scenario, out, mcap, hardware=hardware, scene=scene, realtime_rate=realtime_rate)
+    result.name = name
     metrics = compute_metrics(result)
-    write_metrics(metrics, out / "metrics.json")
-    write_trajectories_csv(result, out / "trajectories.csv")
+    write_run(result, metrics, out)
     print(format_metrics_table(metrics))
     return result
+
+
+def _start_scene(scenario, live: bool):
+    """A ``RunScene`` on a new Meshcat server (127.0.0.1); ``live``: say where to look."""
+    from .meshcat_view import RunScene
+
+    try:
+        scene = RunScene(scenario)
+    except RuntimeError as exc:  # e.g. no free port from 7000 to 7099
+        raise ScenarioError(f"Meshcat: cannot start a server on 127.0.0.1: {' '.join(str(exc).split())}") from None
+    if live:
+        print(f"homogame: Meshcat at {scene.meshcat.web_url()} (open it in a browser)", file=sys.stderr, flush=True)
+    return scene
+
+
+def _finish_scene(scene, html: str | None, live: bool) -> list[Path]:
+    """Write the replay page to ``html``; ``live`` (on a terminal): keep Meshcat up with the
+    replay until Enter."""
+    written = []
+    if html:
+        page = Path(html)
+        page.parent.mkdir(parents=True, exist_ok=True)
+        page.write_text(scene.html())
+        written.append(page)
+    else:
+        scene.publish()
+    if live and sys.stdin.isatty():
+        print(f"homogame: the replay is in Meshcat at {scene.meshcat.web_url()}; Enter closes it",
+              file=sys.stderr, flush=True)
+        try:
+            input()
+        except (EOFError, KeyboardInterrupt):
+            pass
+    return written
 
 
 def cmd_run(args) -> int:
@@ -131,14 +155,20 @@ def cmd_run(args) -> int:
                   f"at {scenario.plant.host}:{scenario.plant.port}, --plant HOST:PORT another server)",
                   file=sys.stderr)
         scenario.plant = None
+    if args.realtime_rate is not None and (args.realtime_rate < 0 or hardware):
+        raise ScenarioError(f"--realtime-rate: must be >= 0, got {args.realtime_rate:g}" if not hardware
+                            else "--realtime-rate: a run on the robots goes at their pace (plant.realtime_rate)")
+    rate = args.realtime_rate if args.realtime_rate is not None else (1.0 if args.meshcat else 0.0)
     out = Path(args.out or f"out/{stem}_{scenario.controller}{'_hardware' if hardware else ''}")
     mcap = Path(args.mcap) if args.mcap else None
     where = (f"on the robots at {scenario.plant.host}:{scenario.plant.port}" if hardware
-             else f"simulating {scenario.simulation.time_limit:g} s at most")
+             else f"simulating {scenario.simulation.time_limit:g} s at most"
+             + (f" at {rate:g}x real time" if rate > 0 else ""))
+    scene = _start_scene(scenario, args.meshcat) if args.meshcat or args.html else None
     with interrupt.sigint_requests_stop():  # from here on, Ctrl-C ends the run and keeps it
         print(f"homogame: {stem}, {scenario.controller}, {where}; Ctrl-C stops", file=sys.stderr, flush=True)
-        result = _run_and_save(scenario, out, mcap, hardware)
-    written = [out / "metrics.json", out / "trajectories.csv"]
+        result = _run_and_save(scenario, out, stem, mcap, hardware, scene, rate)
+    written = [out / "metrics.json", out / "trajectories.csv", out / "scenario.yaml"]
     if hardware:
         written.append(out / scenario.plant.log)
     elif mcap is not None:
@@ -146,6 +176,8 @@ def cmd_run(args) -> int:
     written.append(plot_trajectories(result, out / "trajectories.png"))
     if args.gif:
         written.append(animate_trajectories(result, out / "trajectories.gif"))
+    if scene is not None:
+        written += _finish_scene(scene, args.html, args.meshcat and result.termination != "interrupted")
     print("wrote " + ", ".join(str(p) for p in written))
     if result.termination == "interrupted":
         sent = "zeros were sent; " if hardware else ""
@@ -201,12 +233,41 @@ def cmd_compare(args) -> int:
         s = copy.deepcopy(scenario)
         s.controller = controller
         print(f"== {controller}")
-        results.append(_run_and_save(s, out / controller))
+        results.append(_run_and_save(s, out / controller, path.stem))
         if results[-1].termination == "interrupted":
             print(f"homogame: interrupted; {out / controller} holds that run so far", file=sys.stderr)
             return 130
     figure = plot_comparison(results, out / "comparison.png")
     print(f"wrote {figure} and {', '.join(str(out / c / 'metrics.json') for c in args.controllers)}")
+    return 0
+
+
+def cmd_plot(args) -> int:
+    """Redraw a saved run's figure (and GIF) from its files."""
+    from .plotting import animate_trajectories, plot_trajectories
+    from .run_files import load_run
+
+    result = load_run(args.run_dir)
+    out = Path(args.out) if args.out else Path(args.run_dir) / "trajectories.png"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    written = [plot_trajectories(result, out)]
+    if args.gif:
+        written.append(animate_trajectories(result, out.with_suffix(".gif")))
+    print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_replay(args) -> int:
+    """A saved run's replay page (Meshcat's recording of its trajectories)."""
+    from .run_files import load_run
+    from .view import tick_view
+
+    result = load_run(args.run_dir)
+    scene = _start_scene(result.scenario, args.meshcat)
+    for t, states in zip(result.times, result.states):
+        scene.draw(tick_view(result.scenario, t, states))
+    html = args.html or str(Path(args.run_dir) / "replay.html")
+    print("wrote " + ", ".join(str(p) for p in _finish_scene(scene, html, args.meshcat)))
     return 0
 
 
@@ -246,30 +307,59 @@ def cmd_diagram(args) -> int:
     return 0
 
 
+MOMENTS = tuple(round(0.05 * k, 2) for k in range(19))  # homotopy: progress tried by default, 0 to 0.9
+
+
+def _plan_at(scenario, progress: float):
+    """(positions, HomotopyPlan) with every agent ``progress`` along its straight line, the
+    others straight to their goals at v_ref (``planner.others: predicted``)."""
+    import numpy as np
+
+    from .homotopy import homotopy_plan, predicted_encounters
+    from .scenarios import along_straight_lines
+
+    c = scenario.control
+    positions = along_straight_lines(scenario.agents, progress)
+    goals = np.array([a.goal for a in scenario.agents])
+    seen = predicted_encounters(positions, goals, None, c) if scenario.planner.others == "predicted" else None
+    return positions, homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt,
+                                    c.dt, seen=seen)
+
+
+def _richest_moment(scenario) -> tuple[float, str]:
+    """The first progress of MOMENTS at which the most agents have several classes, and a line
+    saying why it was taken."""
+    best, best_count = 0.0, -1
+    for progress in MOMENTS:
+        count = sum(len(paths) >= 2 for paths in _plan_at(scenario, progress)[1].per_agent)
+        if count > best_count:
+            best, best_count = progress, count
+        if count == scenario.num_agents:
+            break
+    if best_count <= 0:
+        return 0.0, (f"no agent has more than one class at any moment along the straight lines "
+                     f"(progress 0 to {MOMENTS[-1]:g}): planning at the starts")
+    where = "at the starts" if best == 0.0 else f"at --progress {best:g}"
+    return best, f"planning {where}, where {best_count} of {scenario.num_agents} agents have several classes"
+
+
 def cmd_homotopy(args) -> int:
     import json
 
-    import numpy as np
-
-    from .homotopy import homotopy_plan, plan_to_dict
+    from .homotopy import plan_to_dict
     from .homotopy.prefilter import prefilter_top_k, scoring_tables
     from .plotting import plot_homotopy_paths, plot_joint_combinations
-    from .scenarios import along_straight_lines
 
     scenario = _load(args)
     out = Path(args.out or f"out/{resolve_scenario(args.scenario).stem}_classes")
     out.mkdir(parents=True, exist_ok=True)
     c = scenario.control
+    if args.progress is None:
+        args.progress, why = _richest_moment(scenario)
+        print(f"homogame: {why} (--progress F to choose)", file=sys.stderr)
     if not 0.0 <= args.progress < 1.0:
         raise ScenarioError(f"--progress: must be in [0, 1), got {args.progress}")
-    positions = along_straight_lines(scenario.agents, args.progress)
-    goals = np.array([a.goal for a in scenario.agents])
-    seen = None
-    if scenario.planner.others == "predicted":  # the others straight to their goals at v_ref
-        from .homotopy import predicted_encounters
-        seen = predicted_encounters(positions, goals, None, c)
-    plan = homotopy_plan(positions, goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt,
-                         seen=seen)
+    positions, plan = _plan_at(scenario, args.progress)
     names = scenario.agent_names
     (out / "paths.json").write_text(json.dumps(plan_to_dict(plan, names), indent=1) + "\n")
     for i, paths in enumerate(plan.per_agent):
@@ -280,7 +370,9 @@ def cmd_homotopy(args) -> int:
     for rank, cand in enumerate(plan.top, 1):
         print(f"top {rank}: score {cand.score:.2f} {cand.signatures(names)}")
     written = [out / "paths.json", plot_homotopy_paths(scenario, positions, plan, out / "classes.png")]
-    if plan.top:
+    if plan.num_valid < 2:
+        print("homogame: one joint combination only: no ranking figure", file=sys.stderr)
+    elif plan.top:
         tables = scoring_tables(plan.per_agent, scenario.prefilter, c.dt)
         worst = prefilter_top_k(plan.per_agent, scenario.prefilter, c.dt, k=1, worst=True, tables=tables)
         index = args.index if args.index is not None else scenario.prefilter.resample_points // 2
@@ -397,12 +489,33 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--plant", metavar="HOST:PORT",
                      help="drive the robots over this rosbridge server (implies --hardware; overrides "
                           "plant.host and plant.port), e.g. a local `homogame rig`")
+    run.add_argument("--meshcat", action="store_true",
+                     help="watch the run live in Meshcat (a local server on 127.0.0.1; prints its URL); "
+                          "the simulation then runs in real time (--realtime-rate)")
+    run.add_argument("--realtime-rate", type=float, metavar="R",
+                     help="pace the simulation at R x real time (default 1 with --meshcat, else 0: "
+                          "as fast as possible)")
+    run.add_argument("--html", metavar="FILE",
+                     help="also write the run's Meshcat replay as one self-contained HTML page")
     run.add_argument("--sim", action="store_true",
                      help="simulate a scenario with a plant section without the notice (the default)")
     run.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. game.rti_iterations=2 (repeatable)")
     run.add_argument("--preset", help=PRESET_HELP)
     run.set_defaults(func=cmd_run)
+
+    plot = sub.add_parser("plot", help="redraw a saved run's trajectory figure from its files")
+    plot.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by homogame run")
+    plot.add_argument("--out", help="the figure (default: RUN_DIR/trajectories.png)")
+    plot.add_argument("--gif", action="store_true", help="also the animated GIF, beside the figure")
+    plot.set_defaults(func=cmd_plot)
+
+    rep = sub.add_parser("replay", help="a saved run in Meshcat: a self-contained HTML replay page")
+    rep.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by homogame run")
+    rep.add_argument("--html", metavar="FILE", help="the page (default: RUN_DIR/replay.html)")
+    rep.add_argument("--meshcat", action="store_true",
+                     help="also show it in a live Meshcat (prints its URL; on a terminal, Enter closes it)")
+    rep.set_defaults(func=cmd_replay)
 
     rig = sub.add_parser("rig", help="serve an offline rosbridge lab that simulates the scenario's Jackals and VICON")
     rig.add_argument("scenario", help="a scenario with a plant section, e.g. jackal_lab")
@@ -430,8 +543,9 @@ def build_parser() -> argparse.ArgumentParser:
     hom.add_argument("scenario", nargs="?", help=scenario_help)
     hom.add_argument("--out", help="output folder (default: out/<scenario>_classes)")
     hom.add_argument("--index", type=int, help="resample index s of the ranking figure (default P/2)")
-    hom.add_argument("--progress", type=float, default=0.0,
-                     help="plan with every agent this fraction along its straight line (default 0: at the starts)")
+    hom.add_argument("--progress", type=float,
+                     help="plan with every agent this fraction along its straight line (default: the "
+                          "first moment, from the starts on, at which the most agents have several classes)")
     hom.add_argument("--set", action="append", metavar="SECTION.FIELD=VALUE",
                      help="override a scenario field, e.g. planner.others=snapshot (repeatable)")
     hom.add_argument("--preset", help=PRESET_HELP)
