@@ -76,6 +76,8 @@ def test_ctrl_c_stops_a_sweep_and_resume_finishes_it(tmp_path):
     (["run", "--walkers", "--agents", "3"], "--agents: a --walkers scenario sets its own robots (2-4), got --agents 3"),
     (["run", "--sim", "--hardware"], "--sim: give --sim or --hardware/--plant, not both"),
     (["run", "--hardware"], "--hardware: the scenario has no plant section"),
+    (["run", "--realtime-rate", "-1"], "--realtime-rate: must be >= 0, got -1"),
+    (["plot", "no_such_run"], "RUN_DIR: no such folder 'no_such_run'"),
 ])
 def test_bad_options_get_exit_2_and_one_line(capsys, tmp_path, args, message):
     assert main(args + ["--out", str(tmp_path / "o")]) == 2
