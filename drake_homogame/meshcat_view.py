@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.geometry import Cylinder, Box, Meshcat, MeshcatAnimation, MeshcatParams, Mesh, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
+from .metrics import pairs
 from .view import CONTACT, TickView, agent_colors, rgb
 
 ROOT = "/homogame"
@@ -84,8 +85,8 @@ class RunScene:
         self._colors = agent_colors(scenario)
         self._r = r = scenario.simulation.robot_radius
         self._fps = 1.0 / scenario.control.dt
-        self._last_tick = None     # the folder of the last tick's plans, and its time
-        self._contact_on: dict = {}
+        self._last_tick = None     # the folder of the last tick's plans
+        self._contact_on: dict = {}  # pair -> shown now
         m.Delete(ROOT)
         with tempfile.TemporaryDirectory() as folder:  # Meshcat reads the plates at once
             for agent, color in zip(scenario.agents, self._colors):
@@ -104,13 +105,9 @@ class RunScene:
                 m.SetTransform(goal, RigidTransform([*agent.goal, 0.0]))
         self._aim_camera()
         m.StartRecording(self._fps, True)
-        for i, j in self._pairs():
+        for i, j in pairs(self.scenario.num_agents):
             m.SetObject(self._contact_path(i, j), Cylinder(2 * r, CONTACT_HEIGHT), _rgba(CONTACT, 0.45))
             m.SetProperty(self._contact_path(i, j), "visible", False, 0.0)
-
-    def _pairs(self):
-        N = self.scenario.num_agents
-        return [(i, j) for i in range(N) for j in range(i + 1, N)]
 
     def _contact_path(self, i: int, j: int) -> str:
         return f"{ROOT}/contacts/{self._names[i]}-{self._names[j]}"
@@ -132,7 +129,7 @@ class RunScene:
             m.SetTransform(f"{ROOT}/names/{name}", RigidTransform([x, y + self._r + 0.25, 0.45]), t)
         self._draw_plans(view)
         touching = {(i, j) for i, j, _ in view.contacts}
-        for i, j in self._pairs():
+        for i, j in pairs(self.scenario.num_agents):
             path, on = self._contact_path(i, j), (i, j) in touching
             if on:  # a red glow round the pair while they touch
                 a, b = view.states[i, :2], view.states[j, :2]
