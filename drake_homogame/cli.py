@@ -8,6 +8,7 @@ first, plots last, so a failing plot loses nothing already computed.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import signal
 import sys
@@ -113,17 +114,41 @@ def _start_scene(scenario, live: bool):
     return scene
 
 
-def _finish_scene(scene, html: str | None, live: bool) -> list[Path]:
-    """Write the replay page to ``html``; ``live`` (on a terminal): keep Meshcat up with the
-    replay until Enter."""
-    written = []
-    if html:
-        page = Path(html)
+def _output_file(flag: str, value: str | None, formats=None) -> Path | None:
+    """``value`` as the path of a file to write, checked before any work is done: not a
+    folder, and (``formats``) one of those suffixes."""
+    if value is None:
+        return None
+    path = Path(value)
+    if path.is_dir():
+        raise ScenarioError(f"{flag}: {value} is a folder; give a file name")
+    if formats is not None and path.suffix.lower().lstrip(".") not in formats:
+        raise ScenarioError(f"{flag}: cannot write {path.suffix or 'a file without a suffix'} "
+                            f"({value}); one of {', '.join('.' + f for f in sorted(formats))}")
+    return path
+
+
+def _figure_formats() -> set:
+    """The suffixes matplotlib can write."""
+    from matplotlib.backend_bases import FigureCanvasBase
+    return set(FigureCanvasBase.get_supported_filetypes())
+
+
+def _save_scene(scene, page: Path | None) -> list[Path]:
+    """Write the replay page to ``page`` (else hand the replay to the live viewer)."""
+    if page is None:
+        scene.publish()
+        return []
+    try:
         page.parent.mkdir(parents=True, exist_ok=True)
         page.write_text(scene.html())
-        written.append(page)
-    else:
-        scene.publish()
+    except OSError as exc:
+        raise ScenarioError(f"--html: cannot write {page}: {exc.strerror or exc}") from None
+    return [page]
+
+
+def _hold_scene(scene, live: bool) -> None:
+    """``live`` (on a terminal): keep Meshcat up with the replay until Enter."""
     if live and sys.stdin.isatty():
         print(f"homogame: the replay is in Meshcat at {scene.meshcat.web_url()}; Enter closes it",
               file=sys.stderr, flush=True)
@@ -131,7 +156,6 @@ def _finish_scene(scene, html: str | None, live: bool) -> list[Path]:
             input()
         except (EOFError, KeyboardInterrupt):
             pass
-    return written
 
 
 def cmd_run(args) -> int:
@@ -155,12 +179,14 @@ def cmd_run(args) -> int:
                   f"at {scenario.plant.host}:{scenario.plant.port}, --plant HOST:PORT another server)",
                   file=sys.stderr)
         scenario.plant = None
-    if args.realtime_rate is not None and (args.realtime_rate < 0 or hardware):
-        raise ScenarioError(f"--realtime-rate: must be >= 0, got {args.realtime_rate:g}" if not hardware
+    if args.realtime_rate is not None and (not args.realtime_rate >= 0 or math.isinf(args.realtime_rate)
+                                           or hardware):
+        raise ScenarioError(f"--realtime-rate: must be a number >= 0, got {args.realtime_rate:g}" if not hardware
                             else "--realtime-rate: a run on the robots goes at their pace (plant.realtime_rate)")
     rate = args.realtime_rate if args.realtime_rate is not None else (1.0 if args.meshcat else 0.0)
     out = Path(args.out or f"out/{stem}_{scenario.controller}{'_hardware' if hardware else ''}")
-    mcap = Path(args.mcap) if args.mcap else None
+    mcap = _output_file("--mcap", args.mcap)
+    page = _output_file("--html", args.html)
     where = (f"on the robots at {scenario.plant.host}:{scenario.plant.port}" if hardware
              else f"simulating {scenario.simulation.time_limit:g} s at most"
              + (f" at {rate:g}x real time" if rate > 0 else ""))
@@ -173,12 +199,14 @@ def cmd_run(args) -> int:
         written.append(out / scenario.plant.log)
     elif mcap is not None:
         written.append(mcap)
+    if scene is not None:  # before the figures: a page already recorded is not lost
+        written += _save_scene(scene, page)
     written.append(plot_trajectories(result, out / "trajectories.png"))
     if args.gif:
         written.append(animate_trajectories(result, out / "trajectories.gif"))
-    if scene is not None:
-        written += _finish_scene(scene, args.html, args.meshcat and result.termination != "interrupted")
     print("wrote " + ", ".join(str(p) for p in written))
+    if scene is not None:
+        _hold_scene(scene, args.meshcat and result.termination != "interrupted")
     if result.termination == "interrupted":
         sent = "zeros were sent; " if hardware else ""
         print(f"homogame: interrupted; {sent}the files above hold the run so far", file=sys.stderr)
@@ -248,7 +276,7 @@ def cmd_plot(args) -> int:
     from .run_files import load_run
 
     result = load_run(args.run_dir)
-    out = Path(args.out) if args.out else Path(args.run_dir) / "trajectories.png"
+    out = _output_file("--out", args.out, _figure_formats()) or Path(args.run_dir) / "trajectories.png"
     out.parent.mkdir(parents=True, exist_ok=True)
     written = [plot_trajectories(result, out)]
     if args.gif:
@@ -262,12 +290,13 @@ def cmd_replay(args) -> int:
     from .run_files import load_run
     from .view import tick_view
 
+    page = _output_file("--html", args.html) or Path(args.run_dir) / "replay.html"
     result = load_run(args.run_dir)
     scene = _start_scene(result.scenario, args.meshcat)
     for t, states in zip(result.times, result.states):
         scene.draw(tick_view(result.scenario, t, states))
-    html = args.html or str(Path(args.run_dir) / "replay.html")
-    print("wrote " + ", ".join(str(p) for p in _finish_scene(scene, html, args.meshcat)))
+    print("wrote " + ", ".join(str(p) for p in _save_scene(scene, page)))
+    _hold_scene(scene, args.meshcat)
     return 0
 
 

@@ -14,10 +14,9 @@ import math
 
 import foxglove.messages as fm
 
-from .view import CONTACT, TickView, agent_colors, rgb
+from .view import CONTACT, DISC_HEIGHT, TickView, agent_colors, rgb
 
 WORLD = "world"
-DISC_HEIGHT = 0.12
 
 
 def _color(hex_color: str, alpha: float = 1.0) -> fm.Color:

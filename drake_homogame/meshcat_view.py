@@ -17,10 +17,9 @@ from pydrake.geometry import Cylinder, Box, Meshcat, MeshcatAnimation, MeshcatPa
 from pydrake.math import RigidTransform, RotationMatrix
 
 from .metrics import pairs
-from .view import CONTACT, TickView, agent_colors, rgb
+from .view import CONTACT, DISC_HEIGHT, TickView, agent_colors, rgb
 
 ROOT = "/homogame"
-DISC_HEIGHT = 0.12
 PLATE = (0.6, 0.26)         # name plate [m]
 HORIZON_WIDTH = 0.14        # the planned horizon: a translucent band [m]
 SELECTED_WIDTH = 0.05       # the selected candidate's path: a solid ribbon [m]

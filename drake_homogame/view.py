@@ -19,6 +19,7 @@ TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e37
          "#bcbd22", "#17becf")
 UNCOMMANDED = ("#8a8a8a", "#505050", "#b4b4b4")  # greys, in turn
 CONTACT = "#e0102f"  # a pair closer than the collision distance
+DISC_HEIGHT = 0.12  # [m] how tall a robot's disc is drawn in 3D (Meshcat, Foxglove)
 DRAW_SPACING = 0.2   # m between the points of a drawn path (the planner's are ~5 cm apart)
 
 

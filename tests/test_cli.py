@@ -76,13 +76,25 @@ def test_ctrl_c_stops_a_sweep_and_resume_finishes_it(tmp_path):
     (["run", "--walkers", "--agents", "3"], "--agents: a --walkers scenario sets its own robots (2-4), got --agents 3"),
     (["run", "--sim", "--hardware"], "--sim: give --sim or --hardware/--plant, not both"),
     (["run", "--hardware"], "--hardware: the scenario has no plant section"),
-    (["run", "--realtime-rate", "-1"], "--realtime-rate: must be >= 0, got -1"),
+    (["run", "--realtime-rate", "-1"], "--realtime-rate: must be a number >= 0, got -1"),
+    (["run", "--realtime-rate", "nan"], "--realtime-rate: must be a number >= 0, got nan"),
+    (["run", "--html", "."], "--html: . is a folder; give a file name"),
+    (["run", "--mcap", "."], "--mcap: . is a folder; give a file name"),
     (["plot", "no_such_run"], "RUN_DIR: no such folder 'no_such_run'"),
 ])
 def test_bad_options_get_exit_2_and_one_line(capsys, tmp_path, args, message):
     assert main(args + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"homogame: error: {message}"
+
+
+def test_plot_to_a_format_matplotlib_cannot_write_gets_exit_2(capsys, tmp_path):
+    assert main(["run", "--set", "simulation.time_limit=0.3", "--out", str(tmp_path)]) == 0
+    capsys.readouterr()
+    assert main(["plot", str(tmp_path), "--out", str(tmp_path / "x.txt")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"homogame: error: --out: cannot write .txt ({tmp_path / 'x.txt'}); one of ")
+    assert ".png" in err and "\n" not in err
     assert not (tmp_path / "o").exists()
 
 

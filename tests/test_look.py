@@ -67,8 +67,13 @@ def test_the_replay_page_shows_the_robots_in_headless_chromium(run_dir, tmp_path
     page = run_dir / "replay.html"
     assert "<script" in page.read_text() and not re.search(r'<script[^>]+src="http', page.read_text())
     shot = tmp_path / "page.png"
-    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--window-size=800,600", "--virtual-time-budget=3000",
-                    f"--screenshot={shot}", page.as_uri()], check=True, capture_output=True, timeout=120)
+    offline = ["--disable-background-networking", "--disable-component-update", "--no-first-run",
+               "--disable-sync", "--disable-domain-reliability", "--host-resolver-rules=MAP * ~NOTFOUND",
+               f"--user-data-dir={tmp_path / 'profile'}"]  # no lookups beyond this machine
+    done = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", *offline, "--window-size=800,600",
+                           "--virtual-time-budget=3000", f"--screenshot={shot}", page.as_uri()],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and shot.exists(), done.stderr[-2000:]
     image = mpimg.imread(shot)[..., :3]
     assert image.std() > 0.05  # not blank
     for color in TAB10[:3]:    # R1, R2, R3

@@ -29,11 +29,17 @@ class TickObserver(LeafSystem):
         players = len(Roles.of(scenario).players)
         self._prediction = self.DeclareVectorInputPort("plan_prediction", 1 + players * (c.horizon + 1) * 2)
         self.DeclarePeriodicPublishEvent(c.dt, PUBLISH_OFFSET, self._on_tick)
+        self._diagnostics = None  # (time, the diagnostics port's value)
 
     def diagnostic(self, context, field: str) -> float:
-        """This tick's diagnostic ``field`` (NaN if the controller has none)."""
+        """This tick's diagnostic ``field`` (NaN if the controller has none); the port is read
+        once a tick (``_on_tick``), not once a field."""
         m = self._fields.get(field)
-        return float(self._d.Eval(context)[m]) if m is not None else np.nan
+        if m is None:
+            return np.nan
+        if self._diagnostics is None or self._diagnostics[0] != context.get_time():
+            self._diagnostics = (context.get_time(), self._d.Eval(context))
+        return float(self._diagnostics[1][m])
 
     def view(self, context) -> TickView:
         """What this tick shows (``view.tick_view``)."""
