@@ -259,7 +259,11 @@ def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigma: f
                          s=len(dense) * sigma ** 2, quiet=2)
     except Exception:
         return None
-    curve = np.array(splev(np.linspace(0.0, 1.0, int(2 * length / step) + 2), tck)).T
+    u = np.linspace(0.0, 1.0, int(2 * length / step) + 2)
+    knots, coefficients, degree = tck
+    curve = np.empty((len(u), 2))  # splev per coordinate: what it does for a parametric tck
+    for d in range(2):
+        curve[:, d] = splev(u, (knots, coefficients[d], degree))
     curve[0], curve[-1] = polyline[0], polyline[-1]
     return _discretize(curve, step)
 

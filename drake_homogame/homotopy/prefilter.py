@@ -57,11 +57,20 @@ class JointCandidate:
 
 def resample_by_time(points: np.ndarray, times: np.ndarray, dt: float) -> np.ndarray:
     """Position at each time of ``times`` for a path whose k-th point is reached at k dt."""
-    k = np.minimum(np.maximum(times / dt, 0.0), len(points) - 1)
+    return resample_paths_by_time([points], times, dt)[0]
+
+
+def resample_paths_by_time(paths: Sequence[np.ndarray], times: np.ndarray, dt: float) -> np.ndarray:
+    """``resample_by_time`` of several paths (of any lengths) at once: (M, P, 2)."""
+    n = np.array([len(p) for p in paths])
+    last = (n - 1)[:, None]
+    start = (np.cumsum(n) - n)[:, None]       # each path's first row in the stacked points
+    points = np.concatenate(paths)
+    k = np.minimum(np.maximum(times / dt, 0.0)[None, :], last)
     lo = np.floor(k).astype(int)
-    hi = np.minimum(lo + 1, len(points) - 1)
-    w = (k - lo)[:, None]
-    return (1.0 - w) * points[lo] + w * points[hi]
+    hi = np.minimum(lo + 1, last)
+    w = (k - lo)[..., None]
+    return (1.0 - w) * points[start + lo] + w * points[start + hi]
 
 
 def path_features(resampled: np.ndarray) -> tuple[float, float]:
@@ -109,8 +118,7 @@ def scoring_tables(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilte
     P = params.resample_points
     horizon = max((len(p.points) - 1) * dt for paths in per_agent for p in paths)
     times = np.linspace(0.0, horizon, P)
-    resampled = [np.stack([resample_by_time(p.points, times, dt) for p in paths])
-                 for paths in per_agent]
+    resampled = [resample_paths_by_time([p.points for p in paths], times, dt) for paths in per_agent]
     length, smooth, base = [], [], []
     for R in resampled:
         feats = np.array([path_features(r) for r in R])
