@@ -123,8 +123,9 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     radius_of = dict(zip(others, radii))
 
     def clear(q):
-        d = centers - q
-        return bool(np.all(d[:, 0] ** 2 + d[:, 1] ** 2 >= (radii - 1e-12) ** 2))
+        """Whether each point q (..., 2) is outside every disk."""
+        d = centers - q[..., None, :]
+        return np.all(d[..., 0] ** 2 + d[..., 1] ** 2 >= (radii - 1e-12) ** 2, axis=-1)
 
     # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
     # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
@@ -136,8 +137,7 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     perp = np.stack([-d[:, 1], d[:, 0]], axis=1)
     offset = np.array([1.0, -1.0]) * params.node_offset
     cand = (pj[:, None, :] + offset[None, :, None] * perp[:, None, :]).reshape(-1, 2)
-    gap = centers[None, :, :] - cand[:, None, :]
-    is_clear = np.all(gap[..., 0] ** 2 + gap[..., 1] ** 2 >= (radii - 1e-12) ** 2, axis=1)
+    is_clear = clear(cand)
     nodes, labels, composite = [p_i, goal], ["start", "goal"], set()
     for n, q in enumerate(cand):
         j = others[n // 4]
