@@ -13,6 +13,7 @@ import numpy as np
 
 from .metrics import pair_distances, pairs
 from .prediction import Roles
+from .references import arc_lengths, path_progress, points_at_arc_length
 
 # matplotlib's tab10, the robots' colours everywhere; the agents we don't command are grey
 TAB10 = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f",
@@ -58,7 +59,7 @@ def thin(points: np.ndarray, spacing: float = DRAW_SPACING) -> np.ndarray:
     p = np.asarray(points, float)
     if len(p) < 3:
         return p
-    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    s = arc_lengths(p)
     keep = np.flatnonzero(np.diff(np.floor(s / spacing), prepend=-1.0) > 0)
     return p[np.unique(np.append(keep, len(p) - 1))]
 
@@ -90,8 +91,8 @@ def tick_view(scenario, t: float, states: np.ndarray, plan=None, prediction: Opt
     elif np.isfinite(selected) and int(selected) == scenario.prefilter.top_k:
         # the free candidate: the straight line to the goal, from the player's progress along it
         for n in players:
-            a, b = np.asarray(scenario.agents[n].start[:2], float), np.asarray(scenario.agents[n].goal, float)
-            u = np.clip((states[n, :2] - a) @ (b - a) / max((b - a) @ (b - a), 1e-12), 0.0, 1.0)
-            chosen[int(n)] = np.array([a + u * (b - a), b])
+            line = np.array([scenario.agents[n].start[:2], scenario.agents[n].goal], float)
+            here = points_at_arc_length(line, path_progress(line, states[n, :2]))
+            chosen[int(n)] = np.array([here, line[1]])
     return TickView(float(t), states, horizons, candidates, chosen,
                     contacts(states, scenario.simulation.robot_radius))
