@@ -204,9 +204,23 @@ class HomotopyConfig:
     deadlocks (the baseline game's) are watched: once a player short of its goal has stood
     still for ``stall_time`` seconds under it, it stays out for as long again.
 
+    ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
+    agents, by which a homotopy candidate must beat the free candidate to replace it (once;
+    back to the free candidate costs ``lambda_time``). The estimate past the horizon is free
+    flow along the candidate's path, optimistic for a class taken while the crossing is still
+    forming: with ``lambda_time`` there, classes taken on a fraction of a second's promise
+    alternated and turned the robots back and forth (issue 15).
+
     ``retry_failed``: when every candidate failed from its warm start, solve them again from
     their references before falling back, as the baseline game does with its one solve
     (before issue 15 the homotopy game did not).
+
+    ``goal_turn`` (ours): a player short of its goal but within reach of it over the
+    horizon, facing more than ``homotopy_game.ALIGNED`` away from it, that has stood for
+    ``stall_time`` under a plan that stands too, turns in place toward its goal. The OCP's
+    4 s horizon is myopic there: turning round costs more effort (w_omega) than the few
+    tracking steps it wins, so staying 0.2 m short is its optimum (and at v = 0 turning
+    does not move the robot, so the gradient does not even ask for it).
     """
 
     beta_o: float = 1.0
@@ -215,9 +229,11 @@ class HomotopyConfig:
     lambda_pen: float = 100.0
     selection: str = "arrival"
     lambda_time: float = 0.5
+    lambda_enter: float = 2.0
     free_candidate: bool = True
     stall_time: float = 2.0
     retry_failed: bool = True
+    goal_turn: bool = True
 
 
 @dc.dataclass
@@ -589,11 +605,10 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     hom = scenario.homotopy
     for field in ("beta_o", "r_o", "epsilon"):
         _require_positive(getattr(hom, field), f"homotopy.{field}")
-    if hom.lambda_pen < 0:
-        raise ScenarioError(f"homotopy.lambda_pen: must be non-negative, got {hom.lambda_pen}")
     _require_positive(hom.stall_time, "homotopy.stall_time")
-    if hom.lambda_time < 0:
-        raise ScenarioError(f"homotopy.lambda_time: must be non-negative, got {hom.lambda_time}")
+    for field in ("lambda_pen", "lambda_time", "lambda_enter"):
+        if getattr(hom, field) < 0:
+            raise ScenarioError(f"homotopy.{field}: must be non-negative, got {getattr(hom, field)}")
     if hom.selection not in SELECTIONS:
         raise ScenarioError(f"homotopy.selection: unknown {hom.selection!r} (choose from {', '.join(SELECTIONS)})")
     if scenario.planner.others not in PLANNER_OTHERS:

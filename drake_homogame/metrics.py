@@ -141,8 +141,9 @@ def compute_metrics(result) -> dict:
     metrics.update(walker_contacts(times, states, driven, sim.robot_radius))
     metrics["safety_stops"] = dict(zip(("proximity", "predicted"),
                                        (int(v) for v in getattr(result, "safety_stops", (0, 0)))))
-    if "class_switches" in diag and len(diag["class_switches"]):
-        metrics["class_switches"] = int(diag["class_switches"][-1])
+    for field in ("class_switches", "goal_turns"):  # cumulative: the last tick's count
+        if field in diag and len(diag[field]):
+            metrics[field] = int(diag[field][-1])
     return metrics
 
 
@@ -167,4 +168,6 @@ def format_metrics_table(metrics: dict) -> str:
                      f"median {s['median']:7.1f}  max {s['max']:7.1f}")
     if "class_switches" in metrics:
         lines.append(f"class switches: {metrics['class_switches']}")
+    if metrics.get("goal_turns"):
+        lines.append(f"goal turns (ticks a robot turned in place toward its goal): {metrics['goal_turns']}")
     return "\n".join(lines)

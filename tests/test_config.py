@@ -118,7 +118,7 @@ def test_the_paper_preset_is_the_published_method():
 
     assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
         "planner.others=snapshot", "homotopy.selection=potential", "homotopy.free_candidate=false",
-        "prediction.mode=player", "game.fallback=brake"])
+        "homotopy.goal_turn=false", "prediction.mode=player", "game.fallback=brake"])
 
 
 def test_a_missing_preset_names_the_known_ones(capsys):

@@ -334,3 +334,31 @@ def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasi
         _, memory, diag = game.step(x, memory, plan)
     m = game._packer.unpack(memory)
     assert m["free_blocked"][0] == 0.0 and m["free_applied"][0] == 1.0
+
+
+FACING_AWAY = """
+agents:
+  - {name: R1, start: [0.0, 0.0, 2.3], goal: [0.3, 0.0]}
+  - {name: R2, start: [-3.0, 4.0, 0.0], goal: [3.0, 4.0]}
+simulation: {time_limit: 16.0}
+"""
+
+
+@pytest.mark.parametrize("solver,goal_turn", [("sqp-rti", True), ("snopt", True), ("sqp-rti", False)])
+def test_a_robot_short_of_its_goal_and_facing_away_turns_and_arrives(solver, goal_turn):
+    """0.3 m from its goal, facing 130 degrees away: turning round costs the OCP more effort
+    than the 4 s horizon wins back, so the plan stands. homotopy.goal_turn turns it in place
+    toward its goal after stall_time, and the game drives it home; without it (the paper's
+    configuration) it stays 0.3 m short for good."""
+    from drake_homogame.config import load_scenario_text
+
+    scenario = apply_overrides(load_scenario_text(FACING_AWAY),
+                               [f"game.solver={solver}", f"homotopy.goal_turn={str(goal_turn).lower()}"])
+    metrics = compute_metrics(simulate(scenario))
+    r1 = metrics["agents"][0]
+    assert metrics["collisions"] == 0
+    if goal_turn:
+        assert r1["reached"] and r1["completion_time"] < 10.0
+        assert metrics["goal_turns"] > 0
+    else:
+        assert not r1["reached"] and metrics.get("goal_turns", 0) == 0

@@ -5,8 +5,9 @@
 # references), Pi_top holds only homotopy candidates (no free candidate), and an agent we
 # don't command (scripted, observed only) is a player of the game, with a reference to its
 # YAML goal. A tick whose solves all fail replays the last plan or brakes (the paper says
-# nothing about it; ours takes NH-ORCA's step instead).
+# nothing about it; ours takes NH-ORCA's step instead). A robot standing short of its goal,
+# facing away, stays there (ours turns it toward the goal).
 planner: {others: snapshot}
-homotopy: {selection: potential, free_candidate: false}
+homotopy: {selection: potential, free_candidate: false, goal_turn: false}
 prediction: {mode: player}
 game: {fallback: brake}

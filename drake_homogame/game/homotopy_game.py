@@ -32,6 +32,7 @@ from .parallel import CandidateSolver
 from ..homotopy.signatures import winding_codes
 from ..references import arc_lengths, path_progress
 from ..prediction import Roles
+from ..dynamics import wrap_angle
 from .mpc import (Packer, PlanMemory, escape_commands, fallback_tick, obstacle_margin, shifted_guess,
                   solve_warm_then_cold, success_tick)
 from . import make_ocp
@@ -118,13 +119,14 @@ SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the b
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
+ALIGNED = np.radians(15.0)  # homotopy.goal_turn: facing the goal within this, the game drives
 
 
 class HomotopyGame:
     """Solves the potential game for each candidate of Pi_top and keeps the cheapest."""
 
     needs_plan = True
-    cumulative_fields = ("failures", "class_switches")
+    cumulative_fields = ("failures", "class_switches", "goal_turns")
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -158,7 +160,7 @@ class HomotopyGame:
             # stood still short of its goal, how long the free candidate stays out, and whether
             # it was applied as a candidate at the last tick
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
-            "free_applied": (1,),
+            "free_applied": (1,), "goal_turn_for": (P,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
             "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
             "cache_failed": (S,),
@@ -174,7 +176,7 @@ class HomotopyGame:
                                   for i in roles.players for j in range(N) if j != i)
         self.diagnostic_fields = (
             "planner_ms", "prefilter_ms", "game_ms", "total_ms", "status", "solved", "failures",
-            "class_switches", "selected", "feasible", "num_valid",
+            "class_switches", "goal_turns", "selected", "feasible", "num_valid",
             *[f"cost_{k}" for k in range(S)], *[f"penalty_{k}" for k in range(S)],
             *[f"status_{k}" for k in range(S)], *self.class_fields)
 
@@ -254,6 +256,28 @@ class HomotopyGame:
         return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
                 "watch_valid": [1.0]}
 
+    def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray):
+        """``homotopy.goal_turn``: (P,) the players to turn in place toward their goals this
+        tick, their commands (P, 2), and the seconds each has stood facing away from its goal
+        within reach of it (v_max T dt) under a plan (``states`` (P, T+1, 3), the selected
+        one) that stands too (moves less than STALL_SPEED over the horizon)."""
+        s = self.scenario
+        c, lim = s.control, s.limits
+        delta = self.goals - x[:, :2]
+        distance = np.hypot(*delta.T)
+        error = wrap_angle(np.arctan2(delta[:, 1], delta[:, 0]) - x[:, 2])
+        moved = (np.hypot(*(x[:, :2] - m["last_positions"]).T) if m["watch_valid"][0] > 0.5
+                 else np.full(len(x), np.inf))
+        plan_moves = np.hypot(*(states[:, -1, :2] - x[:, :2]).T)
+        stuck = (self._short_of_goals(x) & (distance <= lim.v_max * c.horizon * c.dt)
+                 & (np.abs(error) > ALIGNED) & (moved < STALL_SPEED * c.dt)
+                 & (plan_moves < STALL_SPEED * c.horizon * c.dt))
+        stood = np.where(stuck, m["goal_turn_for"] + c.dt, 0.0) if s.homotopy.goal_turn else np.zeros(len(x))
+        turning = stood >= s.homotopy.stall_time - 1e-9
+        commands = np.stack([np.clip(np.zeros(len(x)), lim.v_min, lim.v_max),
+                             np.clip(error / c.dt, lim.omega_min, lim.omega_max)], axis=1)
+        return turning, commands, stood
+
     def _short_of_goals(self, x: np.ndarray) -> np.ndarray:
         """(P,) the players (states ``x``) farther from their goals than the goal tolerance."""
         return np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
@@ -304,12 +328,14 @@ class HomotopyGame:
 
         tol = s.simulation.goal_tolerance
 
-        # switching between the free candidate and Pi_top costs lam once more, whatever the
-        # classes: the two solve different problems, and ties would alternate between them
+        # switching between the free candidate and Pi_top costs once more, whatever the
+        # classes (the two solve different problems, and ties would alternate between them):
+        # lam back to the free candidate, homotopy.lambda_enter (arrival) away from it
         was_free = previous_class is not None and m["previous_free"][0] > 0.5
         if self.free and previous_class is not None:
+            enter = s.homotopy.lambda_enter if by_arrival and was_free else lam
             for k in order:
-                penalties[k] += lam * float((k == K) != was_free)
+                penalties[k] += enter * float((k == K) != was_free)
 
         scored = {}  # k: (solution, its score); cannot_win asks again for the same ones
 
@@ -405,21 +431,23 @@ class HomotopyGame:
             else:
                 m_new["cache_age"] = [cache_age + 1]
             diag.update(status=float(statuses[order[0]]) if order else 0.0, solved=0.0,
-                        failures=1.0, class_switches=0.0, selected=-1.0,
+                        failures=1.0, class_switches=0.0, selected=-1.0, goal_turns=0.0,
                         **dict.fromkeys(self.class_fields, np.nan))
             return self.roles.full_command(tick.command), self._packer.pack(**m_new), diag
 
         best = int(np.argmin(costs))
         tick = success_tick(solutions[best])
+        turning, turn_commands, stood = self._goal_turn(x, m, solutions[best].states)
+        command = np.where(turning[:, None], turn_commands, tick.command)
         selected = classes[best]
         switches = 0 if previous_class is None else int(
             sum(tuple(a) != tuple(b) for a, b in zip(selected, previous_class)))
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
             previous_free=[float(best == K)], **watch,
-            free_applied=[float(best == K and watch["free_blocked"][0] <= 0)],
+            free_applied=[float(best == K and watch["free_blocked"][0] <= 0)], goal_turn_for=stood,
             **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
-                    class_switches=float(switches), selected=float(best),
+                    class_switches=float(switches), selected=float(best), goal_turns=float(turning.sum()),
                     **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))
-        return self.roles.full_command(tick.command), memory, diag
+        return self.roles.full_command(command), memory, diag
