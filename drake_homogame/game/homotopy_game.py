@@ -238,7 +238,10 @@ class HomotopyGame:
 
     def _watch(self, x: np.ndarray, m: dict) -> dict:
         """The deadlock watch: while the free candidate is applied, a player short of its goal
-        that moved less than STALL_SPEED this tick has stood still one dt longer; once one has
+        that moved less than STALL_SPEED this tick, and whose applied plan keeps it standing
+        (it moves less than JAM_SPEED on average over the horizon; a player whose plan waits
+        for the others and then drives on is not in a deadlock), has stood still one dt
+        longer; once one has
         stood ``homotopy.stall_time``, the free candidate stays out for as long again, so a
         homotopy class breaks the deadlock (the baseline game's own, e.g. in
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
@@ -249,7 +252,9 @@ class HomotopyGame:
         stalled = np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
             moved = np.hypot(*(x[:, :2] - m["last_positions"]).T)
-            stalled = np.where((moved < STALL_SPEED * dt) & away, m["stalled_for"] + dt, 0.0)
+            plan = m["states"]  # the free plan applied at the last tick
+            waits = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
+            stalled = np.where((moved < STALL_SPEED * dt) & away & waits, m["stalled_for"] + dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
             blocked, stalled = stall, np.zeros(len(x))
