@@ -26,6 +26,7 @@ SOLVERS = ("snopt", "ipopt", "sqp-rti")
 RTI_QP_SOLVERS = ("piqp", "osqp")
 SELECTIONS = ("arrival", "potential")      # homotopy.selection: ours, the paper's
 PLANNER_OTHERS = ("predicted", "snapshot")  # planner.others: ours, the paper's
+MAX_NEIGHBOURS = 20  # planner.neighbours: 3^20 partial classes per node still index in int64
 
 
 class ScenarioError(ValueError):
@@ -256,6 +257,14 @@ class PlannerConfig:
     its straight line at v_ref, comes closest to it (``prediction.encounter_points``; j
     predicted by its last selected plan, then straight to its goal), so an agent that will
     have crossed i's line by then does not block i's straight class.
+
+    Local classes (ours, for large N): agent i's H-signature has entries only for its
+    neighbourhood, the ``neighbours`` other agents nearest to i's straight line start -> goal
+    as its planner places them (with ``others: predicted`` that distance is the predicted
+    encounter distance of the pair), and of those only the ones within ``neighbour_radius``
+    metres (0: no radius). Every other agent is still a disk the paths clear, and still in the
+    game's collision constraints. With N - 1 <= ``neighbours`` and no radius the neighbourhood
+    is every other agent (the paper's classes).
     """
 
     node_offset: float = 1.5
@@ -265,6 +274,8 @@ class PlannerConfig:
     max_path_edges: int = 6
     max_length_ratio: float = 1.5
     others: str = "predicted"
+    neighbours: int = 7
+    neighbour_radius: float = 0.0
 
 
 @dc.dataclass
@@ -601,6 +612,11 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                             f"(choose from {', '.join(PLANNER_OTHERS)})")
     for field in ("node_offset", "clearance", "spline_degree", "max_path_edges"):
         _require_positive(getattr(scenario.planner, field), f"planner.{field}")
+    if not 1 <= scenario.planner.neighbours <= MAX_NEIGHBOURS:
+        raise ScenarioError(f"planner.neighbours: must be 1..{MAX_NEIGHBOURS}, got {scenario.planner.neighbours}")
+    if not scenario.planner.neighbour_radius >= 0:
+        raise ScenarioError(f"planner.neighbour_radius: must be non-negative (0: no radius), "
+                            f"got {scenario.planner.neighbour_radius}")
     if scenario.planner.spline_smoothing < 0:
         raise ScenarioError(f"planner.spline_smoothing: must be non-negative, got {scenario.planner.spline_smoothing}")
     if scenario.planner.max_length_ratio < 1.0:

@@ -7,8 +7,10 @@ at least ``min_separation`` apart; its goal lies across the centre at angle a_k 
 distances are therefore about 5-6 m and the straight lines all pass near the middle. The
 initial heading points at the goal, plus U(-0.3, 0.3) rad. For more than 5 agents the start
 angles are evenly spaced with a jitter of a quarter gap and the radii grow by 0.15 m per
-agent beyond 5 (uniform angles almost never leave room). The same seed gives the same
-scenario on every machine (numpy's PCG64).
+agent beyond 5 (uniform angles almost never leave room); beyond ``LARGE_FLEET`` = 12 agents
+(large fleets, up to 16 and more) by 0.3 m more per agent beyond 12, so that jittered starts
+stay ``min_separation`` apart (at N = 16 the ring is 5.45-5.95 m, the arc between
+neighbours about 2.1 m). The same seed gives the same scenario on every machine (numpy's PCG64).
 """
 
 from __future__ import annotations
@@ -18,10 +20,12 @@ import numpy as np
 from .config import AgentConfig, Scenario, ScenarioError, ScriptedConfig, validate_scenario
 
 MIN_SEPARATION = 1.2
+LARGE_FLEET = 12  # agents: beyond this the ring grows faster (module docstring)
 
 
 def _ring_points(rng, angles):
-    grow = 0.15 * max(len(angles) - 5, 0)  # more room on the ring for more agents
+    n = len(angles)  # more room on the ring for more agents
+    grow = 0.15 * max(n - 5, 0) + 0.3 * max(n - LARGE_FLEET, 0)
     radius = rng.uniform(2.6, 3.1, len(angles)) + grow
     return np.column_stack([radius * np.cos(angles), radius * np.sin(angles)])
 

@@ -14,6 +14,10 @@ paper), or where i will meet them (``planner.others: predicted``; ``plan_all``'s
   otherwise j and k form a composite obstacle and no edge may pass between them.
 * Steps 7-8: an edge joins two nodes when the segment clears every disk by r (and crosses no
   composite pair).
+* Local classes (ours): the H-signature of agent i is taken w.r.t. its ``neighbourhood``
+  only (``planner.neighbours``, ``planner.neighbour_radius``); the graph's nodes and the
+  clearance still use every other agent. The search's states are then at most
+  V 3^neighbours, and only those reached are stored.
 * Steps 9-12: bounded enumeration of start -> goal paths, grouped by H-signature, shortest per
   class; a class whose shortest path loops fully around an obstacle (swept angle >= 2 pi) is
   dropped, so per obstacle there are the straight class and the other side; so is a class
@@ -56,7 +60,8 @@ NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to
 @dc.dataclass(frozen=True, eq=False)
 class HomotopyPath:
     """One class-representative path of agent ``agent``: discretized points (read-only), the
-    graph polyline it came from, and its H-signature codes w.r.t. ``others`` (agent indices)."""
+    graph polyline it came from, and its H-signature codes w.r.t. ``others`` (agent indices
+    of its neighbourhood, in index order; an agent outside it has no entry)."""
 
     def __deepcopy__(self, memo):  # immutable: Drake's Value clones share it
         return self
@@ -175,8 +180,29 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     return AgentGraph(nodes, labels, edges, radii, tuple(sorted(composite)))
 
 
-def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
-    """Shortest path start -> goal per reachable class; returns {codes: node list}."""
+def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerConfig) -> tuple:
+    """Agent i's neighbourhood: the other agents its H-signature has entries for (local
+    classes, ``PlannerConfig``), in index order. Nearest to i's straight line start -> goal
+    first (ties: lower index), at most ``neighbours``, within ``neighbour_radius`` if set;
+    every other agent when they are few enough and there is no radius."""
+    others = [j for j in range(len(positions)) if j != i]
+    radius = params.neighbour_radius
+    if len(others) <= params.neighbours and radius <= 0:
+        return tuple(others)
+    d = _segment_point_distance(positions[i], goal, positions[others])
+    order = [n for n in np.argsort(d, kind="stable") if radius <= 0 or d[n] <= radius]
+    return tuple(sorted(others[n] for n in order[:params.neighbours]))
+
+
+def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: dict | None = None):
+    """Shortest path start -> goal per reachable class; returns {codes: node list}.
+
+    States (node v, partial class c: base-3 digits, one per center) are stored only once
+    reached, sorted by their key v 3^m + c, so memory and work follow the states reached, not
+    the 3^m classes. Rounds of relaxation along one more edge, at most ``max_edges``; per state
+    the cheapest transition (ties: the first in key order). ``work`` (optional) accumulates
+    ``expanded`` (states expanded), ``transitions`` (edges tried) and ``states`` (reached).
+    """
     nodes, edges = graph.nodes, graph.edges
     V, m = len(nodes), len(centers)
     if m == 0:
@@ -184,34 +210,38 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
     A = segment_angles(nodes[:, None, :], nodes[None, :, :], centers)          # (V, V, m)
     tri = np.rint((A[0][:, None, :] + A - A[0][None, :, :]) / (2 * np.pi)).astype(np.int64)
     C = 3 ** m
-    digits = (np.arange(C)[:, None] // 3 ** np.arange(m)) % 3 - 1                 # (C, m)
-    step_c = tri @ (3 ** np.arange(m))   # (V, V): an edge's change of the class index
+    powers = 3 ** np.arange(m, dtype=np.int64)
+    step_c = tri @ powers   # (V, V): an edge's change of the class index
     zero = (C - 1) // 2  # all digits 0 -> (0+1) * 3^k summed
     delta = nodes[:, None, :] - nodes[None, :, :]
     seg_len = np.sqrt(delta[..., 0] * delta[..., 0] + delta[..., 1] * delta[..., 1])
 
-    dist = np.full((V, C), np.inf)
-    pred = np.full((V, C, 2), -1, dtype=np.int64)
-    dist[0, zero] = 0.0
-    frontier = np.zeros((V, C), bool)
-    frontier[0, zero] = True
+    def digits(c):
+        return (c[:, None] // powers) % 3 - 1
+
+    # reached states, sorted by key: distance, predecessor (node, class)
+    keys = np.array([zero], dtype=np.int64)
+    dist = np.zeros(1)
+    pred = np.full((1, 2), -1, dtype=np.int64)
+    us, cs, ds = np.zeros(1, np.int64), np.array([zero], np.int64), np.zeros(1)   # the frontier
+    expanded = transitions = 0
     for _ in range(max_edges):
-        us, cs = np.nonzero(frontier)
         if us.size == 0:
             break
-        frontier[:] = False
+        expanded += us.size
         out_edges = edges[us]
         vs = np.nonzero(out_edges.any(axis=0))[0]
         # Candidate transitions (state, v): shape (F, len(vs)).
         ok = out_edges[:, vs]
-        new_digits = digits[cs][:, None, :] + tri[us][:, vs, :]
+        new_digits = digits(cs)[:, None, :] + tri[us][:, vs, :]
         ok &= np.all(np.abs(new_digits) <= 1, axis=-1)
         f_idx, v_idx = np.nonzero(ok)
+        transitions += f_idx.size
         if f_idx.size == 0:
             break
         target_v = vs[v_idx]
         target_c = cs[f_idx] + step_c[us[f_idx], target_v]
-        cand = dist[us[f_idx], cs[f_idx]] + seg_len[us[f_idx], target_v]
+        cand = ds[f_idx] + seg_len[us[f_idx], target_v]
         # Per target state, the cheapest transition (ties: the first); states in key order.
         key = target_v * C + target_c
         order = np.lexsort((cand, key))
@@ -219,21 +249,35 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int):
         first = np.ones(len(order), bool)
         first[1:] = sorted_key[1:] != sorted_key[:-1]
         best = order[first]
-        tv, tc, tl = target_v[best], target_c[best], cand[best]
-        better = tl < dist[tv, tc] - 1e-12
-        tv, tc, tl, src = tv[better], tc[better], tl[better], f_idx[best][better]
-        dist[tv, tc] = tl
-        pred[tv, tc, 0] = us[src]
-        pred[tv, tc, 1] = cs[src]
-        frontier[tv, tc] = tv != 1  # the goal is not expanded further
+        tk, tv, tc, tl, src = key[best], target_v[best], target_c[best], cand[best], f_idx[best]
+        at = np.searchsorted(keys, tk)
+        found = at < len(keys)
+        found[found] = keys[at[found]] == tk[found]
+        old = np.full(len(tk), np.inf)
+        old[found] = dist[at[found]]
+        better = tl < old - 1e-12
+        src_state = np.stack([us[src], cs[src]], axis=1)
+        update = better & found
+        dist[at[update]] = tl[update]
+        pred[at[update]] = src_state[update]
+        new = better & ~found
+        keys = np.insert(keys, at[new], tk[new])
+        dist = np.insert(dist, at[new], tl[new])
+        pred = np.insert(pred, at[new], src_state[new], axis=0)
+        go_on = better & (tv != 1)  # the goal is not expanded further
+        us, cs, ds = tv[go_on], tc[go_on], tl[go_on]
+    if work is not None:
+        for name, value in (("expanded", expanded), ("transitions", transitions), ("states", len(keys))):
+            work[name] = work.get(name, 0) + int(value)
 
     out = {}
-    for c in np.nonzero(np.isfinite(dist[1]))[0]:
+    lo, hi = np.searchsorted(keys, [C, 2 * C])
+    for c in keys[lo:hi] - C:   # the goal's states, in class order
         path, v, cc = [1], 1, int(c)
         while v != 0:
-            v, cc = (int(x) for x in pred[v, cc])
+            v, cc = (int(x) for x in pred[np.searchsorted(keys, v * C + cc)])
             path.append(v)
-        out[tuple(int(d) for d in digits[c])] = path[::-1]
+        out[tuple(int(d) for d in digits(np.array([c]))[0])] = path[::-1]
     return out
 
 
@@ -303,9 +347,11 @@ def _spacing_ok(pts: np.ndarray, step: float, rtol: float = 0.01) -> bool:
 
 
 def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.ndarray,
-                          radii: np.ndarray, params: PlannerConfig, step: float) -> np.ndarray:
+                          radii: np.ndarray, params: PlannerConfig, step: float,
+                          class_centers: np.ndarray | None = None) -> np.ndarray:
     """Algorithm 1 steps 13-14: smooth, then discretize at v_ref * dt.
 
+    ``codes`` are the class w.r.t. ``class_centers`` (the neighbourhood; default every disk).
     A smoothed path is kept only if it clears every disk, keeps the class, and has no turn so
     tight that consecutive points come closer than ``step`` by more than 1 %; otherwise the
     spline is tried smoother (tight turns) and less smooth (cut corners), and in the end the
@@ -320,7 +366,8 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
             if len(centers):
                 gap = pts[:, None, :] - centers[None]
                 d = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
-                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, centers), codes)):
+                classed = centers if class_centers is None else class_centers
+                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, classed), codes)):
                     continue
             if _spacing_ok(pts, step):
                 return pts
@@ -330,23 +377,27 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
 
 
 def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerConfig,
-               step: float) -> list[HomotopyPath]:
-    """Pi_valid^i: agent i's class-representative paths, shortest first (points ``step`` apart)."""
+               step: float, work: dict | None = None) -> list[HomotopyPath]:
+    """Pi_valid^i: agent i's class-representative paths, shortest first (points ``step`` apart).
+    Classes are w.r.t. agent i's ``neighbourhood``; every other agent is a disk the paths
+    clear. ``work``: see ``_class_search``."""
     positions = np.asarray(positions, dtype=float)
     goal = np.asarray(goal, dtype=float)
     others = tuple(j for j in range(len(positions)) if j != i)
+    local = neighbourhood(i, positions, goal, params)
     if np.hypot(*(goal - positions[i])) < 1e-9:  # at its goal (a standing player): one class, staying
         point = _readonly(goal[None])
-        return [HomotopyPath(i, others, (0,) * len(others), point, _readonly(np.vstack([goal, goal])), 0.0)]
+        return [HomotopyPath(i, local, (0,) * len(local), point, _readonly(np.vstack([goal, goal])), 0.0)]
     graph = build_agent_graph(i, positions, goal, params)
     centers = positions[list(others)]
+    class_centers = positions[list(local)]
     classes = {}
-    for _, node_ids in _class_search(graph, centers, params.max_path_edges).items():
+    for _, node_ids in _class_search(graph, class_centers, params.max_path_edges, work).items():
         polyline = graph.nodes[node_ids]
-        swept = swept_angles(polyline, centers)
+        swept = swept_angles(polyline, class_centers)
         if np.any(np.abs(swept) >= 2 * np.pi - 1e-9):
             continue  # a full loop around an obstacle: never a sensible strategy
-        codes = winding_codes(polyline, centers, swept) if len(centers) else np.zeros(0, int)
+        codes = winding_codes(polyline, class_centers, swept) if len(local) else np.zeros(0, int)
         key = tuple(int(c) for c in codes)
         if key not in classes:  # two search classes can meet under the on-segment rule
             classes[key] = (polyline, codes, float(arc_lengths(polyline)[-1]))
@@ -356,16 +407,16 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
         for key, (polyline, codes, length) in classes.items():
             if length > limit + 1e-9:
                 continue  # a detour: dropped before the (costly) smoothing
-            pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step)
+            pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step, class_centers)
             seg = float(arc_lengths(pts)[-1])
-            paths.append(HomotopyPath(i, others, key, _readonly(pts), _readonly(polyline), seg))
+            paths.append(HomotopyPath(i, local, key, _readonly(pts), _readonly(polyline), seg))
     else:
         # Boxed in (composite obstacles all round): the straight line keeps the agent a player;
         # the game's constraints, not this path, decide what it can do.
         polyline = np.array([positions[i], goal])
-        codes = winding_codes(polyline, centers) if len(centers) else np.zeros(0, int)
+        codes = winding_codes(polyline, class_centers) if len(local) else np.zeros(0, int)
         pts = _discretize(polyline, step)
-        paths.append(HomotopyPath(i, others, tuple(int(c) for c in codes), _readonly(pts),
+        paths.append(HomotopyPath(i, local, tuple(int(c) for c in codes), _readonly(pts),
                                   _readonly(polyline), float(np.linalg.norm(goal - positions[i])),
                                   clear=False))
     paths.sort(key=lambda p: p.length)

@@ -215,14 +215,16 @@ def _candidates(per_agent, tables: ScoringTables, params: PrefilterConfig, choic
 
 def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
                            dt: float, k: int | None = None,
-                           tables: ScoringTables | None = None, fixed=None) -> list[JointCandidate]:
+                           tables: ScoringTables | None = None, fixed=None,
+                           work: dict | None = None) -> list[JointCandidate]:
     """The same Pi_top as :func:`prefilter_top_k`, without enumerating the Cartesian product.
 
     Best-first branch and bound over agents in order: a partial assignment's bound is its
     exact partial score (lengths, smoothness and the proximity of the agents assigned so far;
     adding agents never lowers it) plus the cheapest length-and-smoothness of every agent
     still to assign. Complete assignments come off the queue in exact score order, ties by
-    combination index, so the first k are exactly the exhaustive top-k.
+    combination index, so the first k are exactly the exhaustive top-k. ``work`` (optional)
+    accumulates the partial assignments ``popped`` and ``pushed`` (|Pi_valid^i| per pop).
     """
     import heapq
 
@@ -255,8 +257,10 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
     pad = (-1,) * N
     heap = [(rest[0], pad, (), 0.0, [np.zeros(W, dtype=np.uint64) for _ in range(F)])]
     out = []
+    popped = pushed = 0
     while heap and len(out) < k:
         bound, _, choice, base, masks = heapq.heappop(heap)
+        popped += 1
         i = len(choice)
         if i == N:
             out.append(choice)
@@ -266,4 +270,8 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
             m = masks_with(choice, masks, i, c)
             new_choice = choice + (c,)
             heapq.heappush(heap, (score(b, m) + rest[i + 1], new_choice + pad[i + 1:], new_choice, b, m))
+            pushed += 1
+    if work is not None:
+        work["popped"] = work.get("popped", 0) + popped
+        work["pushed"] = work.get("pushed", 0) + pushed
     return _candidates(per_agent, tables, params, out)
