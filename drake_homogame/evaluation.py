@@ -486,6 +486,8 @@ def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
 
     Each trial simulates ``time_limit`` seconds of a seeded scenario with the homotopy game;
     every tick counts. Run with ``workers=1`` for timings free of contention between workers.
+    Writes ``timing.md``, ``timing.json`` and, per solver mode, ``timing_<solver>.png``
+    (``plotting.plot_timing``: per stage against N, beside the paper's Table II).
     """
     out = Path(out)
     jobs = [{"kind": "run", "controller": "homotopy", "solver": solver, "agents": n, "seed": t,
@@ -520,6 +522,9 @@ def run_timing(trials: int, agent_counts, out: Path, workers: int = 1, scheduler
     md = "\n".join(lines) + "\n"
     (out / "timing.md").write_text(md)
     (out / "timing.json").write_text(json.dumps(table, indent=2) + "\n")
+    from .plotting import plot_timing
+    for solver in solvers:
+        plot_timing(table, solver, out / f"timing_{solver}.png")
     return {"markdown": md, "table": table, "results": results}
 
 

@@ -255,3 +255,37 @@ def plot_comparison(results, path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return Path(path)
+
+
+# The paper's Table II (its SQP-RTI rows), mean per tick [ms] at N = 3, 4, 5, 6.
+PAPER_TABLE_II = {"planner_ms": (16.0, 20.0, 30.0, 337.0), "prefilter_ms": (0.35, 1.5, 21.0, 624.0),
+                  "game_ms": (6.0, 22.7, 117.0, 183.0), "total_ms": (22.35, 44.2, 168.0, 1144.0)}
+PAPER_AGENTS = (3, 4, 5, 6)
+TIMING_STAGES = (("planner_ms", "planner"), ("prefilter_ms", "prefilter"), ("game_ms", "game"),
+                 ("total_ms", "total"))
+
+
+def plot_timing(table: dict, solver: str, path) -> Path:
+    """Time per tick against N, log scale, per stage: the median of ``benchmark timing``'s
+    ``table`` (``timing.json``, one solver mode) as lines, the paper's Table II (SQP-RTI,
+    means) as hollow markers beside it."""
+    fig, ax = plt.subplots(figsize=(6.4, 4.4))
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    rows = sorted((int(key.split("/")[1]), row) for key, row in table.items() if key.split("/")[0] == solver)
+    for color, (stage, label) in zip(colors, TIMING_STAGES):
+        pts = [(n, row[stage]["median"]) for n, row in rows if row.get(stage)]
+        if pts:
+            n, v = np.array(pts).T
+            ax.plot(n, np.maximum(v, 1e-3), "o-", color=color, label=f"{label} (ours, median)")
+        ax.plot(PAPER_AGENTS, PAPER_TABLE_II[stage], "s--", mfc="none", color=color, alpha=0.7,
+                label=f"{label} (paper, mean)")
+    ax.set_yscale("log")
+    ax.set_xlabel("agents N")
+    ax.set_ylabel("time per tick [ms]")
+    ax.set_title(f"Time per tick, {solver}")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

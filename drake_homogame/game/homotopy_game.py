@@ -29,7 +29,7 @@ from .. import interrupt
 from ..config import Scenario
 from ..references import time_indexed_reference
 from .parallel import CandidateSolver
-from ..homotopy.signatures import winding_codes
+from ..homotopy.signatures import ABSENT, winding_codes
 from ..references import arc_lengths, path_progress
 from ..prediction import Roles
 from .mpc import (Packer, PlanMemory, escape_commands, fallback_tick, obstacle_margin, shifted_guess,
@@ -37,14 +37,24 @@ from .mpc import (Packer, PlanMemory, escape_commands, fallback_tick, obstacle_m
 from . import make_ocp
 
 
+def same_class(a, b) -> bool:
+    """Whether two classes of one agent (codes per other agent, ABSENT where that agent is
+    outside the neighbourhood) agree: a pair absent from either does not count."""
+    a, b = np.asarray(a), np.asarray(b)
+    both = (a != ABSENT) & (b != ABSENT)
+    return bool(np.array_equal(a[both], b[both]))
+
+
 def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | None,
                       available: list[set], lambda_pen: float) -> float:
-    """lambda of eq. (lambda_penalty): lambda_pen per agent that leaves a still-available class."""
+    """lambda of eq. (lambda_penalty): lambda_pen per agent that leaves a still-available class
+    (``same_class``: with local classes, a pair absent in either the previous or the new class
+    neither makes a switch nor makes the previous class unavailable)."""
     if previous_class is None:
         return 0.0
     n = 0
     for i, (c, p) in enumerate(zip(candidate_class, previous_class)):
-        if tuple(p) in available[i] and tuple(c) != tuple(p):
+        if any(same_class(p, a) for a in available[i]) and not same_class(c, p):
             n += 1
     return n * lambda_pen
 
@@ -99,19 +109,20 @@ def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
 
 
 def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
-                    obstacles=None, retry: bool = True, patient: bool = False):
+                    obstacles=None, retry: bool = True, patient: bool = False, absent=None):
     """One candidate from start to end, a lane's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
     references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
     references when the warm-started solve fails, as the baseline game does
     (``mpc.solve_warm_then_cold``; ``retry`` False: not). ``free``: the free candidate, solved
     with the baseline's distance constraints (``ocp.distance_variant``) instead of g_h;
-    ``obstacles``: the predicted agents' positions."""
+    ``obstacles``: the predicted agents' positions; ``absent``: the pairs without g_h (local
+    classes, ``HomotopyGame.absent_pairs``)."""
     if free:
         ocp = ocp.distance_variant
     refs = candidate_references(x, paths, control)
     warm = shifted_guess(*cached[:2], x, cached[2], control.dt) if cached is not None else None
-    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient)
+    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent)
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
@@ -169,7 +180,7 @@ class HomotopyGame:
         self.memory_size = self._packer.size
         names = scenario.agent_names
         # The selected joint class: the code (CW -1, S 0, CCW +1) of agent i w.r.t. agent j,
-        # NaN on a fallback tick. Others are in index order, as in HomotopyPath.others.
+        # NaN on a fallback tick or for j outside i's neighbourhood. Others in index order.
         self.class_fields = tuple(f"class_{names[i]}_{names[j]}"
                                   for i in roles.players for j in range(N) if j != i)
         self.diagnostic_fields = (
@@ -192,8 +203,27 @@ class HomotopyGame:
         return candidate_references(x, [p.points for p in candidate.paths], self.scenario.control)
 
     def candidate_class(self, candidate) -> np.ndarray:
-        """The joint class as a (P, N-1) array of codes."""
-        return np.array([p.codes for p in candidate.paths], dtype=float)
+        """The joint class as a (P, N-1) array of codes, the others in index order; ABSENT
+        for an agent outside the player's neighbourhood (local classes)."""
+        N = self.num_agents
+        out = np.full((len(candidate.paths), N - 1), float(ABSENT))
+        for row, p in zip(out, candidate.paths):
+            column = {j: n for n, j in enumerate(j for j in range(N) if j != p.agent)}
+            row[[column[j] for j in p.others]] = p.codes
+        return out
+
+    def absent_pairs(self, candidate):
+        """``ocp.solve``'s ``absent`` for a candidate: (players (P, P), predicted agents
+        (P, O)) bool, True where the second is outside the first's neighbourhood; None when
+        every neighbourhood holds every agent."""
+        players, predicted = self.roles.players, self.roles.predicted
+        if all(len(p.others) == self.num_agents - 1 for p in candidate.paths):
+            return None
+        seen = [set(p.others) for p in candidate.paths]
+        pairs = np.array([[a != b and players[b] not in seen[a] for b in range(len(players))]
+                          for a in range(len(players))], bool)
+        obstacles = np.array([[o not in s for o in predicted] for s in seen], bool).reshape(len(players), -1)
+        return pairs, obstacles
 
     def realized_class(self, states: np.ndarray, x: np.ndarray, seen) -> np.ndarray:
         """The class (P, N-1) a plan of the players realizes: per player, the codes of its
@@ -300,7 +330,8 @@ class HomotopyGame:
             if classes[k] is not None:
                 penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
             cached, retry = self._cached(m, k, classes[k], cache_age)
-            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False))
+            absent = self.absent_pairs(candidates[k]) if k < len(candidates) else None
+            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False, absent))
 
         tol = s.simulation.goal_tolerance
 
@@ -359,7 +390,7 @@ class HomotopyGame:
             # NH-ORCA's step (below) gets the robots moving
             cached, retry = self._cached(m, K, None, cache_age)
             order.append(K)
-            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True))
+            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, None))
             free = solve_candidate(self.ocp, *tasks[-1])
             results.append(None if escapes and free.success and self._jammed(free.states, x) else free)
         if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
@@ -369,7 +400,7 @@ class HomotopyGame:
             again = [n for n, (r, t) in enumerate(zip(results, tasks))
                      if r is not None and t[3] is not None and not t[7]]
             redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:7] + (False, True)
-                                               for n in again], solve_candidate)
+                                               + tasks[n][8:] for n in again], solve_candidate)
             for n, r in zip(again, redo):
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r
@@ -413,7 +444,7 @@ class HomotopyGame:
         tick = success_tick(solutions[best])
         selected = classes[best]
         switches = 0 if previous_class is None else int(
-            sum(tuple(a) != tuple(b) for a, b in zip(selected, previous_class)))
+            sum(not same_class(a, b) for a, b in zip(selected, previous_class)))
         memory = self._packer.pack(
             **tick.memory.as_arrays(), has_previous=[1.0], previous_class=selected,
             previous_free=[float(best == K)], **watch,
@@ -421,5 +452,6 @@ class HomotopyGame:
             **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best),
-                    **dict(zip(self.class_fields, selected.reshape(-1).astype(float))))
+                    **dict(zip(self.class_fields, np.where(selected == ABSENT, np.nan,
+                                                           selected).reshape(-1).astype(float))))
         return self.roles.full_command(tick.command), memory, diag

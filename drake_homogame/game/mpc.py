@@ -196,7 +196,7 @@ def success_tick(solution: OcpSolution) -> TickResult:
 def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
                          warm: Optional[tuple], steps: tuple = (),
                          obstacles: Optional[np.ndarray] = None, retry: bool = True,
-                         patient: bool = False) -> OcpSolution:
+                         patient: bool = False, absent=None) -> OcpSolution:
     """``ocp.solve`` from the warm start (None: from the references); a failed warm-started
     solve is retried once from the references (the shifted plan can lead the solver astray).
     Every game handles failures this way. ``steps`` ((max_steps,), SQP-RTI) applies to the
@@ -204,8 +204,10 @@ def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
     no retry (the homotopy game retries its candidates itself, when all failed). A retry is
     ``patient`` (SQP-RTI: more steps, no giving up; ``patient`` True: this solve too). If both fail,
     the warm-started iterate is kept (SQP-RTI continues from it at the next tick); the solve
-    times add up."""
+    times add up. ``absent``: the homotopy game's pairs without g_h (``ocp.pair_modes``)."""
     kw = {} if obstacles is None else {"obstacles": obstacles}
+    if absent is not None:
+        kw["absent"] = absent
     if warm is None:
         return ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references),
                          **kw, **({"patient": True} if patient else {}))

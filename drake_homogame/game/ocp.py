@@ -39,6 +39,22 @@ from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
 from ..dynamics import INPUT_SIZE, STATE_SIZE, unicycle_step, unicycle_step_with_jacobians, wrap_angle
 
 COUPLINGS = ("distance", "homotopy")
+PAIR_HOMOTOPY, PAIR_DISTANCE, PAIR_DROPPED = 0, 1, 2  # what stands for g_h^{ij} (``pair_modes``)
+
+
+def pair_modes(pairs, absent) -> np.ndarray:
+    """Per ordered pair (i, j) of the homotopy game, what its rows are (local classes):
+    ``absent`` (N, N) bool, True where j is outside i's neighbourhood (no entry in i's
+    H-signature). A present pair has g_h^{ij}; an absent one has no g_h row: it is dropped when
+    g_h^{ji} is there (that keeps the two beta_o r_o apart), and when both are absent the pair
+    keeps the baseline's distance ||p_i - p_j|| >= margin once, on (i, j) with i < j."""
+    modes = np.full(len(pairs), PAIR_HOMOTOPY)
+    if absent is None:
+        return modes
+    for n, (i, j) in enumerate(pairs):
+        if absent[i][j]:
+            modes[n] = PAIR_DISTANCE if (absent[j][i] and i < j) else PAIR_DROPPED
+    return modes
 
 
 @dc.dataclass(frozen=True)
@@ -170,15 +186,20 @@ def homotopy_constraint_values(p_i: np.ndarray, p_j: np.ndarray, tau_i: np.ndarr
     return g, a, -a + dg_dd
 
 
-def _homotopy_callback(horizon: int, tau_i: np.ndarray, margin: np.ndarray, eps: float):
-    """g_h^{ij}_k <= 0, k = 1..T; ``tau_i`` (T, 2) and ``margin`` (T,) are read at each call
-    (the OCP updates them in place)."""
+def _homotopy_callback(horizon: int, tau_i: np.ndarray, margin: np.ndarray, eps: float,
+                       mode: np.ndarray | None = None):
+    """g_h^{ij}_k <= 0, k = 1..T; ``tau_i`` (T, 2), ``margin`` (T,) and ``mode`` (1,) are read
+    at each call (the OCP updates them in place); with ``mode`` PAIR_DISTANCE the row is
+    -||p_i - p_j||^2 (``pair_modes``; bounds -inf..-margin^2)."""
     T = horizon
     rows, cols = _pair_pattern(T)
 
     def value_and_jacobian(z):
-        g, dgi, dgj = homotopy_constraint_values(
-            z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2), tau_i, margin, eps)
+        p_i, p_j = z[:2 * T].reshape(T, 2), z[2 * T:].reshape(T, 2)
+        if mode is not None and mode[0] == PAIR_DISTANCE:
+            g, dgi, dgj = (-v for v in distance_constraint_values(p_i, p_j))
+        else:
+            g, dgi, dgj = homotopy_constraint_values(p_i, p_j, tau_i, margin, eps)
         return g, np.concatenate([dgi, dgj], axis=1).reshape(-1)
 
     return _numpy_constraint(value_and_jacobian, T, 4 * T, rows, cols), rows, cols
@@ -320,6 +341,7 @@ class PotentialGameOcp:
         self._pair_bindings = []
         self._full_margin = game.min_distance if coupling == "distance" else beta_r
         self._margins = []  # per pair, (T,) margin at k = 1..T, updated in place
+        self._modes = []    # per pair, (1,) its ``pair_modes`` entry, updated in place
         for i in range(N):
             for j in range(N):
                 if i == j or (coupling == "distance" and j < i):
@@ -331,7 +353,8 @@ class PotentialGameOcp:
                 else:
                     margin = np.full(T, float(beta_r))
                     self._margins.append(margin)
-                    fn, rows, cols = _homotopy_callback(T, self._tau[i], margin, epsilon)
+                    self._modes.append(np.full(1, PAIR_HOMOTOPY))
+                    fn, rows, cols = _homotopy_callback(T, self._tau[i], margin, epsilon, self._modes[-1])
                     lb, ub = np.full(T, -np.inf), np.zeros(T)
                 b = prog.AddConstraint(fn, lb, ub, z, f"{coupling}_{i}_{j}")
                 b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
@@ -415,13 +438,35 @@ class PotentialGameOcp:
                 self._pair_bindings[n].evaluator().set_bounds(margin ** 2, np.full(T, np.inf))
             else:
                 self._margins[n][:] = margin
+                if self._modes[n][0] == PAIR_DISTANCE:
+                    self._pair_bindings[n].evaluator().set_bounds(np.full(T, -np.inf), -margin ** 2)
+
+    def _set_absent(self, absent) -> None:
+        """Local classes: the pairs' rows by ``pair_modes`` (``absent`` = (players (N, N),
+        predicted agents (N, O)) bool, or None: every pair present), and no g_h row against
+        a predicted agent outside a player's neighbourhood (its distance row stays)."""
+        if self.coupling != "homotopy":
+            return
+        pairs, obstacles = (None, None) if absent is None else absent
+        T = self.horizon
+        for n, mode in enumerate(pair_modes(self.pairs, pairs)):
+            if self._modes[n][0] != mode:
+                self._modes[n][0] = mode
+                ub = np.zeros(T) if mode == PAIR_HOMOTOPY else np.full(T, np.inf)
+                self._pair_bindings[n].evaluator().set_bounds(np.full(T, -np.inf), ub)
+        for i, o, kind, b in self._obstacle_bindings:
+            if kind == "homotopy":
+                out = obstacles is not None and bool(obstacles[i][o])
+                b.evaluator().set_bounds(np.full(T, -np.inf), np.full(T, np.inf if out else 0.0))
 
     def solve(self, x_init: np.ndarray, references: np.ndarray,
               initial_states: np.ndarray, initial_commands: np.ndarray,
-              obstacles: np.ndarray | None = None, patient: bool = False) -> OcpSolution:
+              obstacles: np.ndarray | None = None, patient: bool = False,
+              absent=None) -> OcpSolution:
         """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2), away from the
         predicted agents' positions ``obstacles`` (O, T+1, 2) (``patient``: SQP-RTI's; SNOPT
-        always converges or fails)."""
+        always converges or fails; ``absent``: ``_set_absent``)."""
+        self._set_absent(absent)
         self._set_references(np.asarray(x_init, float), np.asarray(references, float))
         self._set_obstacles(np.asarray(x_init, float), obstacles)
         guess = np.zeros(self.prog.num_vars())

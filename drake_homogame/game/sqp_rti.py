@@ -56,11 +56,13 @@ from scipy import sparse
 
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
 from ..dynamics import unicycle_step_with_jacobians
-from .ocp import (COUPLINGS, OcpSolution, coupling_margins, distance_constraint_values,
+from .ocp import (COUPLINGS, PAIR_DISTANCE, PAIR_DROPPED, OcpSolution, coupling_margins,
+                  distance_constraint_values, pair_modes,
                   guess_from_references, homotopy_constraint_values, obstacle_intrusion,
                   obstacle_margins, potential)
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
+DROPPED_ROW = 1e6  # a pair's row without g_h (local classes): satisfied by this much, screened out
 PATIENT_STEPS = 3  # a patient solve (the retry before a fallback) takes this many times the steps
 
 
@@ -93,6 +95,7 @@ class SqpRtiOcp:
         self._obs_i = np.array([i for i, _, _ in self.obstacle_rows], int)
         self._obs_o = np.array([o for _, o, _ in self.obstacle_rows], int)
         self._obs_distance = np.array([k == "distance" for _, _, k in self.obstacle_rows], bool)
+        self._absent = self._modes = None  # this solve's local classes (``solve``'s ``absent``)
         self._obstacle_margin = (np.full(T, game.min_distance) if obstacle_margin is None
                                  else np.asarray(obstacle_margin, float))
         nxu = 3 * (T + 1) + 2 * T
@@ -309,12 +312,22 @@ class SqpRtiOcp:
     def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: np.ndarray):
         """All pairs at once: constraint values c (P, T), Jacobians wrt p_i, p_j (P, T, 2), and
         the bound (P, T): distance c = |p_i - p_j|^2 >= margin^2, homotopy c = g_h <= 0
-        (margin inside g_h)."""
+        (margin inside g_h). With local classes (``solve``'s ``absent``, ``ocp.pair_modes``) a
+        pair without g_h is -|p_i - p_j|^2 <= -margin^2, or a row out of the QP (DROPPED_ROW)."""
         pi, pj = X[self._pair_i, 1:, :2], X[self._pair_j, 1:, :2]
         if self.coupling == "distance":
             return (*distance_constraint_values(pi, pj), margins ** 2)
         g, dgi, dgj = homotopy_constraint_values(pi, pj, references[self._pair_i, 1:], margins, self.epsilon)
-        return g, dgi, dgj, np.zeros_like(g)
+        bound = np.zeros_like(g)
+        if self._modes is not None:
+            modes = self._modes
+            d = modes == PAIR_DISTANCE
+            if d.any():
+                c, ji, jj = distance_constraint_values(pi[d], pj[d])
+                g[d], dgi[d], dgj[d], bound[d] = -c, -ji, -jj, -margins[d] ** 2
+            out = modes == PAIR_DROPPED
+            g[out], dgi[out], dgj[out] = -DROPPED_ROW, 0.0, 0.0
+        return g, dgi, dgj, bound
 
     def obstacle_values(self, X: np.ndarray, references: np.ndarray, obstacles: np.ndarray,
                         margins: np.ndarray):
@@ -331,6 +344,9 @@ class SqpRtiOcp:
                                                    np.minimum(self.beta_r, m[h]), self.epsilon)
             c, ji, bound = c.copy(), ji.copy(), bound.copy()
             c[h], ji[h], bound[h] = g, dgi, 0.0
+            if self._absent is not None and self._absent[1] is not None:
+                out = h & np.asarray(self._absent[1], bool)[self._obs_i, self._obs_o]
+                c[out], ji[out] = -DROPPED_ROW, 0.0  # no g_h against an agent outside the neighbourhood
         return c, ji, bound
 
     def violation(self, X: np.ndarray, references: np.ndarray, margins) -> float:
@@ -347,14 +363,19 @@ class SqpRtiOcp:
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
               initial_commands: np.ndarray, max_steps: int | None = None,
-              obstacles: np.ndarray | None = None, patient: bool = False) -> OcpSolution:
+              obstacles: np.ndarray | None = None, patient: bool = False,
+              absent=None) -> OcpSolution:
         """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess,
         away from the predicted agents' positions ``obstacles`` (O, T+1, 2). ``patient``: the
         retry of a tick that would otherwise fall back: PATIENT_STEPS times the steps, and no
         giving up on a slowly contracting violation (robots jammed at their margins need more
         than a few steps). The solution holds the last iterate even when the candidate fails
-        (``success`` False): the homotopy game continues from it at the next tick."""
+        (``success`` False): the homotopy game continues from it at the next tick. ``absent``:
+        local classes, (players (N, N), predicted agents (N, O)) bool, True where the second is
+        outside the first's neighbourhood (``ocp.pair_modes``); None: every pair present."""
         start = time.perf_counter()
+        self._absent = absent
+        self._modes = None if absent is None else pair_modes(self.pairs, absent[0])
         x_init = np.asarray(x_init, float)
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
@@ -427,6 +448,9 @@ class SqpRtiOcp:
             keep = np.sqrt(c) - np.sqrt(bound) < screen
         else:
             keep = bound - c < screen
+            if self._modes is not None:  # a pair's distance row (local classes), in metres
+                d = self._modes == PAIR_DISTANCE
+                keep[d] = np.sqrt(np.maximum(-c[d], 0.0)) - np.sqrt(-bound[d]) < screen
         P_ = len(self.pairs)
         ent = np.empty((P_, T, 5))
         ent[..., 0:2], ent[..., 2:4], ent[..., 4] = ji, jj, self._slack_sign

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 CW, S, CCW = -1, 0, 1
+ABSENT = 2  # in a joint class array: the other agent is outside this agent's neighbourhood (local classes)
 NAMES = {CW: "CW", S: "S", CCW: "CCW"}
 CODES = {v: k for k, v in NAMES.items()}
 ON_SEGMENT_TOL = 1e-9
