@@ -86,17 +86,31 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Distance from each segment (..., 2) a -> b to each point c (n, 2): (..., n)."""
-    ab = (b - a)[..., None, :]
-    ac = a[..., None, :] - c
-    denom = np.maximum(np.sum(ab * ab, axis=-1), 1e-300)
-    t = np.minimum(np.maximum(-np.sum(ac * ab, axis=-1) / denom, 0.0), 1.0)
-    closest = ac + t[..., None] * ab
-    return np.sqrt(closest[..., 0] * closest[..., 0] + closest[..., 1] * closest[..., 1])
+    """Distance from each segment (..., 2) a -> b to each point c (n, 2): (..., n). Per
+    coordinate (contiguous arrays: the V x V x n edge test of step 8 is most of a graph)."""
+    shape = np.broadcast_shapes(a.shape, b.shape)[:-1] + (1,)
+    ax, ay = np.broadcast_to(a[..., 0], shape[:-1])[..., None], np.broadcast_to(a[..., 1], shape[:-1])[..., None]
+    abx = (b[..., 0] - a[..., 0])[..., None]
+    aby = (b[..., 1] - a[..., 1])[..., None]
+    acx, acy = ax - c[:, 0], ay - c[:, 1]
+    denom = np.maximum(abx * abx + aby * aby, 1e-300)
+    t = acx * abx
+    t += acy * aby
+    t = np.minimum(np.maximum(-t / denom, 0.0), 1.0)
+    acx += t * abx
+    acy += t * aby
+    acx *= acx
+    acy *= acy
+    acx += acy
+    return np.sqrt(acx, out=acx)
 
 
 def _segments_cross(a, b, c, d) -> np.ndarray:
-    """Whether segments a -> b (..., 2) properly cross segment c -> d (2,)."""
+    """Whether segments a -> b (..., 2) properly cross segment c -> d (2,), or, with c and d
+    (n, 2), each of n segments: (..., n)."""
+    if np.ndim(c) == 2:
+        a, b = a[..., None, :], b[..., None, :]
+
     def orient(p, q, r):
         return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
     o1, o2 = orient(a, b, c), orient(a, b, d)
@@ -125,7 +139,6 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     r = params.clearance
     radii = np.minimum(r, NEAR_SHRINK * np.minimum(np.linalg.norm(centers - p_i, axis=1),
                                                    np.linalg.norm(centers - goal, axis=1)))
-    radius_of = dict(zip(others, radii))
 
     def clear(q):
         """Whether each point q (..., 2) is outside every disk."""
@@ -143,21 +156,31 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     offset = np.array([1.0, -1.0]) * params.node_offset
     cand = (pj[:, None, :] + offset[None, :, None] * perp[:, None, :]).reshape(-1, 2)
     is_clear = clear(cand)
+    # Blocked candidates (all at once): the nearest agent k (not i, j) whose disk holds q
+    # (ties: the first in index order); the midpoint of j and k is the alt node if clear,
+    # else j and k form a composite obstacle.
+    blocked = np.flatnonzero(~is_clear)
+    gap = centers[None, :, :] - cand[blocked, None, :]
+    near = np.sqrt(np.sum(gap * gap, axis=-1))                           # (B, N - 1)
+    inside = near < radii - 1e-12
+    inside[np.arange(blocked.size), blocked // 4] = False                # k != j
+    has = inside.any(axis=1)
+    k_of = np.argmin(np.where(inside, near, np.inf), axis=1)
+    alt = 0.5 * (centers[blocked // 4] + centers[k_of])
+    alt_clear = clear(alt)
+    status = np.where(is_clear, 0, -1)                                   # 0: Q node, 1: alt, 2: composite
+    status[blocked[has]] = np.where(alt_clear[has], 1, 2)
+    where = np.full(len(cand), -1)
+    where[blocked] = np.arange(blocked.size)
     nodes, labels, composite = [p_i, goal], ["start", "goal"], set()
-    for n, q in enumerate(cand):
+    for n in np.flatnonzero(status >= 0):
         j = others[n // 4]
-        if is_clear[n]:
-            nodes.append(q); labels.append(f"{'QG'[n // 2 % 2]}_{j}{'LR'[n % 2]}")
+        if status[n] == 0:
+            nodes.append(cand[n]); labels.append(f"{'QG'[n // 2 % 2]}_{j}{'LR'[n % 2]}")
             continue
-        # The nearest agent k (not i, j) whose disk holds q: try the midpoint of j and k.
-        inside = [k for k in others if k != j and
-                  np.linalg.norm(positions[k] - q) < radius_of[k] - 1e-12]
-        if not inside:
-            continue
-        k = min(inside, key=lambda k: np.linalg.norm(positions[k] - q))
-        alt = 0.5 * (positions[j] + positions[k])
-        if clear(alt):
-            nodes.append(alt); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
+        k = others[k_of[where[n]]]
+        if status[n] == 1:
+            nodes.append(alt[where[n]]); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
         else:
             composite.add((min(j, k), max(j, k)))
     nodes = np.array(nodes)
@@ -172,8 +195,9 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     b = nodes[None, :, :]
     dist = _segment_point_distance(a, b, centers)
     edges = np.all(dist >= radii - 1e-9, axis=-1)
-    for j, k in composite:
-        edges &= ~_segments_cross(a, b, positions[j], positions[k])
+    if composite:
+        jk = np.array(sorted(composite))
+        edges &= ~np.any(_segments_cross(a, b, positions[jk[:, 0]], positions[jk[:, 1]]), axis=-1)
     np.fill_diagonal(edges, False)
     edges[:, 0] = False   # never return to the start
     edges[1, :] = False   # paths end at the goal
@@ -291,25 +315,29 @@ def _discretize(curve: np.ndarray, step: float) -> np.ndarray:
     return pts
 
 
-def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigma: float) -> np.ndarray | None:
-    """B-spline fit of the polyline (RMS deviation ~ sigma), discretized; None if degenerate."""
+def _smoothed(polyline: np.ndarray, params: PlannerConfig, step: float, sigmas):
+    """B-spline fits of the polyline (RMS deviation ~ each sigma of ``sigmas``), discretized,
+    one at a time (a generator: the caller stops at the first it keeps); None and no more if
+    degenerate. The dense samples the fits share are computed once."""
     s = arc_lengths(polyline)
     length = s[-1]
     dense = points_at_arc_length(polyline, np.linspace(0.0, length, max(8, int(length / 0.25) + 1)), s)
     w = np.ones(len(dense))
     w[0] = w[-1] = 1e3
-    try:
-        tck, _ = splprep(dense.T, w=w, k=min(params.spline_degree, len(dense) - 1),
-                         s=len(dense) * sigma ** 2, quiet=2)
-    except Exception:
-        return None
     u = np.linspace(0.0, 1.0, int(2 * length / step) + 2)
-    knots, coefficients, degree = tck
-    curve = np.empty((len(u), 2))  # splev per coordinate: what it does for a parametric tck
-    for d in range(2):
-        curve[:, d] = splev(u, (knots, coefficients[d], degree))
-    curve[0], curve[-1] = polyline[0], polyline[-1]
-    return _discretize(curve, step)
+    for sigma in sigmas:
+        try:
+            tck, _ = splprep(dense.T, w=w, k=min(params.spline_degree, len(dense) - 1),
+                             s=len(dense) * sigma ** 2, quiet=2)
+        except Exception:
+            yield None
+            return
+        knots, coefficients, degree = tck
+        curve = np.empty((len(u), 2))  # splev per coordinate: what it does for a parametric tck
+        for d in range(2):
+            curve[:, d] = splev(u, (knots, coefficients[d], degree))
+        curve[0], curve[-1] = polyline[0], polyline[-1]
+        yield _discretize(curve, step)
 
 
 def _discretize_by_chord(polyline: np.ndarray, step: float) -> np.ndarray:
@@ -359,18 +387,18 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
     """
     sigma = params.spline_smoothing
     if len(polyline) > 2 and sigma > 0.0:
-        for factor in (1.0, 2.0, 4.0, 0.5, 0.25):
-            pts = _smoothed(polyline, params, step, sigma * factor)
+        for pts in _smoothed(polyline, params, step, [sigma * f for f in (1.0, 2.0, 4.0, 0.5, 0.25)]):
             if pts is None:
                 break
+            if not _spacing_ok(pts, step):  # the cheapest test first (all three must pass)
+                continue
             if len(centers):
                 gap = pts[:, None, :] - centers[None]
                 d = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
                 classed = centers if class_centers is None else class_centers
                 if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, classed), codes)):
                     continue
-            if _spacing_ok(pts, step):
-                return pts
+            return pts
     if len(polyline) == 2:
         return _discretize(polyline, step)  # a straight line: arc length is chord length
     return _discretize_by_chord(polyline, step)
