@@ -151,7 +151,7 @@ def _score_chunk(tables: ScoringTables, params: PrefilterConfig, flat: np.ndarra
     W = _words(tables)
     acc = np.zeros((N + tables.num_fixed, len(flat), W), dtype=np.uint64)
     for (i, j), m in tables.masks.items():
-        bits = m[choice[i], choice[j]]
+        bits = m.reshape(-1, W).take(choice[i] * m.shape[1] + choice[j], axis=0)  # m[choice[i], choice[j]]
         acc[i] |= bits
         acc[j] |= bits
     for (i, f), m in tables.fixed_masks.items():
@@ -221,10 +221,12 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
 
     Best-first branch and bound over agents in order: a partial assignment's bound is its
     exact partial score (lengths, smoothness and the proximity of the agents assigned so far;
-    adding agents never lowers it) plus the cheapest length-and-smoothness of every agent
-    still to assign. Complete assignments come off the queue in exact score order, ties by
-    combination index, so the first k are exactly the exhaustive top-k. ``work`` (optional)
-    accumulates the partial assignments ``popped`` and ``pushed`` (|Pi_valid^i| per pop).
+    adding agents never lowers it) plus, per agent still to assign, its cheapest path counting
+    its length-and-smoothness and the proximity bits it already has with the assigned agents'
+    paths and the predicted agents (an agent's bits only grow as others are assigned).
+    Complete assignments come off the queue in exact score order, ties by combination index,
+    so the first k are exactly the exhaustive top-k. ``work`` (optional) accumulates the
+    partial assignments ``popped`` and ``pushed`` (|Pi_valid^i| per pop).
     """
     import heapq
 
@@ -236,40 +238,70 @@ def prefilter_top_k_search(per_agent: Sequence[Sequence[HomotopyPath]], params: 
     W = _words(tables)
     rest = np.concatenate([np.cumsum([b.min() for b in tables.base][::-1])[::-1], [0.0]])
     scale = params.lambda_proximity / params.resample_points
+    # Every path of every agent, stacked (row first[a] + c: agent a's path c): its base score
+    # and the proximity bits it has with the paths assigned so far (``pending``).
+    first = np.concatenate([[0], np.cumsum(tables.counts)])
+    base_all = np.concatenate(tables.base)
+    pending0 = np.zeros((first[-1], W), dtype=np.uint64)
+    for (a, f), m in tables.fixed_masks.items():
+        pending0[first[a]:first[a + 1]] |= m
+    # with_path[i][c]: the bits agent i's path c adds to every later agent's paths
+    with_path = []
+    for i in range(N):
+        t = np.zeros((tables.counts[i], first[-1] - first[i + 1], W), dtype=np.uint64)
+        for a in range(i + 1, N):
+            t[:, first[a] - first[i + 1]:first[a + 1] - first[i + 1]] = tables.masks[(i, a)]
+        with_path.append(t)
 
-    def masks_with(choice, masks, i, c):
-        """Proximity masks (the F predicted agents', then one per assigned agent) after
-        assigning path c to agent i."""
-        new = [m.copy() for m in masks] + [np.zeros(W, dtype=np.uint64)]
-        for j, cj in enumerate(choice):
-            bits = tables.masks[(j, i)][cj, c]
-            new[F + j] |= bits
-            new[F + i] |= bits
-        for f in range(F):
-            bits = tables.fixed_masks[(i, f)][c]
-            new[f] |= bits
-            new[F + i] |= bits
-        return new
+    def rest_bounds(i, pending):
+        """Per path c of agent i: the bound on the agents after i, and their pending bits."""
+        after = pending[None, first[i + 1]:] | with_path[i]                  # (M_i, rows, W)
+        if after.shape[1] == 0:
+            return np.zeros(tables.counts[i]), after
+        cost = base_all[first[i + 1]:] + scale * np.bitwise_count(after).sum(axis=-1)
+        cheapest = np.minimum.reduceat(cost, first[i + 1:-1] - first[i + 1], axis=1).sum(axis=1)
+        # never below the plain bound (rounding): the margin keeps it admissible
+        return np.maximum(rest[i + 1], cheapest - 1e-9), after
 
-    def score(base, masks):
-        return base + scale * sum(int(np.bitwise_count(m).sum()) for m in masks)
+    # earlier[i][first[j] + cj]: agent i's bits with agent j's path cj (j < i), per path of i
+    earlier = []
+    for i in range(N):
+        t = np.zeros((first[i], tables.counts[i], W), dtype=np.uint64)
+        for j in range(i):
+            t[first[j]:first[j + 1]] = tables.masks[(j, i)]
+        earlier.append(t)
+    fixed_of = [np.array([tables.fixed_masks[(i, f)] for f in range(F)], dtype=np.uint64).reshape(
+        F, tables.counts[i], W) for i in range(N)]
+
+    def masks_with(choice, masks, i):
+        """Per path c of agent i: the proximity masks (F + N, W: the predicted agents', then
+        one per agent, 0 if unassigned) after assigning it, and their bit counts."""
+        bits = earlier[i][first[np.arange(i)] + np.array(choice, dtype=np.int64)].transpose(1, 0, 2)
+        new = np.repeat(masks[None], tables.counts[i], axis=0)               # (M_i, F + N, W)
+        new[:, F:F + i] |= bits
+        new[:, :F] |= fixed_of[i].transpose(1, 0, 2)
+        new[:, F + i] = np.bitwise_or.reduce(np.concatenate([bits, fixed_of[i].transpose(1, 0, 2)], axis=1),
+                                             axis=1)
+        return new, np.bitwise_count(new).sum(axis=(1, 2), dtype=np.int64)
 
     pad = (-1,) * N
-    heap = [(rest[0], pad, (), 0.0, [np.zeros(W, dtype=np.uint64) for _ in range(F)])]
+    heap = [(rest[0], pad, (), 0.0, np.zeros((F + N, W), dtype=np.uint64), pending0)]
     out = []
     popped = pushed = 0
     while heap and len(out) < k:
-        bound, _, choice, base, masks = heapq.heappop(heap)
+        bound, _, choice, base, masks, pending = heapq.heappop(heap)
         popped += 1
         i = len(choice)
         if i == N:
             out.append(choice)
             continue
+        later, after = rest_bounds(i, pending)
+        new, counts = masks_with(choice, masks, i)
         for c in range(tables.counts[i]):
             b = base + tables.base[i][c]
-            m = masks_with(choice, masks, i, c)
             new_choice = choice + (c,)
-            heapq.heappush(heap, (score(b, m) + rest[i + 1], new_choice + pad[i + 1:], new_choice, b, m))
+            heapq.heappush(heap, (b + scale * int(counts[c]) + later[c], new_choice + pad[i + 1:], new_choice,
+                                  b, new[c], np.concatenate([pending[:first[i + 1]], after[c]])))
             pushed += 1
     if work is not None:
         work["popped"] = work.get("popped", 0) + popped
