@@ -117,7 +117,7 @@ def test_the_paper_preset_is_the_published_method():
     from drake_homogame.config import preset_assignments
 
     assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
-        "planner.others=snapshot", "homotopy.selection=potential", "homotopy.free_candidate=false",
+        "planner.others=snapshot", "planner.neighbours=20", "homotopy.selection=potential", "homotopy.free_candidate=false",
         "homotopy.goal_turn=false", "prediction.mode=player", "game.fallback=brake"])
 
 

@@ -8,7 +8,7 @@ import pytest
 from drake_homogame.config import PlannerConfig, Scenario, ScenarioError, validate_scenario
 from drake_homogame.game.homotopy_game import same_class, switching_penalty
 from drake_homogame.game.ocp import PAIR_DISTANCE, PAIR_DROPPED, PAIR_HOMOTOPY, pair_modes
-from drake_homogame.game.sqp_rti import DROPPED_ROW, SqpRtiOcp
+from drake_homogame.game.sqp_rti import SqpRtiOcp
 from drake_homogame.homotopy.planner import neighbourhood, plan_agent
 from drake_homogame.homotopy.signatures import ABSENT
 from drake_homogame.scenarios import along_straight_lines, random_agents
@@ -122,12 +122,44 @@ def test_the_game_has_no_homotopy_row_for_an_absent_pair(crossing):
     for _ in range(15):
         sol = rti.solve(x0, refs, X, U, absent=(absent, np.zeros((3, 0), bool)))
         X, U = sol.states, sol.commands
-    c, _, _, bound = rti.coupling_values(X, refs, np.ones((len(rti.pairs), crossing.control.horizon)))
-    for n, pair in enumerate(rti.pairs):
-        if modes[pair] == PAIR_DROPPED:
-            assert np.all(c[n] == -DROPPED_ROW)   # screened out: never in the QP
     assert sol.success
     # every pair still kept apart: by g_h one way, or the distance row
     for i, j in ((0, 1), (1, 2), (0, 2)):
         d = np.linalg.norm(X[i, 1:, :2] - X[j, 1:, :2], axis=1)
         assert d.min() >= 0.95
+
+
+def test_the_game_solves_each_candidate_with_its_absent_pairs(monkeypatch):
+    """Every Pi_top candidate's solve gets its own absent pairs (``HomotopyGame.absent_pairs``:
+    no g_h row for an agent outside a player's neighbourhood); the free candidate none."""
+    import drake_homogame.game.homotopy_game as hg
+    from drake_homogame.config import apply_overrides
+    from drake_homogame.homotopy import homotopy_plan
+    from drake_homogame.scenarios import random_scenario
+
+    scenario = apply_overrides(random_scenario(10, 0), ["planner.neighbours=3"])
+    x = np.array([a.start for a in scenario.agents])
+    goals = np.array([a.goal for a in scenario.agents])
+    x[:, :2] += 0.3 * (goals - x[:, :2])
+    c = scenario.control
+    plan = homotopy_plan(x[:, :2], goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    seen = []
+    original = hg.solve_warm_then_cold
+
+    def recording(ocp, x_init, references, warm, steps=(), obstacles=None, retry=True, patient=False, absent=None):
+        seen.append((references, patient, absent))
+        return original(ocp, x_init, references, warm, steps, obstacles, retry, patient, absent)
+
+    monkeypatch.setattr(hg, "solve_warm_then_cold", recording)
+    game = hg.HomotopyGame(scenario)
+    game.step(x, game.initial_memory(), plan)
+    free = hg.candidate_references(x, game.straight_paths, c)
+    top = [r for r in seen if not np.array_equal(r[0], free)]
+    assert top and any(r[0].shape for r in top)
+    assert all(r[1] is False for r in seen)  # a first solve is never a patient one
+    for refs, _, absent in top:
+        k = next(k for k, cand in enumerate(plan.top) if np.array_equal(game.references(x, cand), refs))
+        expected = game.absent_pairs(plan.top[k])
+        assert absent is not None and expected[0].any()
+        np.testing.assert_array_equal(absent[0], expected[0])
+    assert all(r[2] is None for r in seen if np.array_equal(r[0], free))

@@ -6,8 +6,9 @@
 # don't command (scripted, observed only) is a player of the game, with a reference to its
 # YAML goal. A tick whose solves all fail replays the last plan or brakes (the paper says
 # nothing about it; ours takes NH-ORCA's step instead). A robot standing short of its goal,
-# facing away, stays there (ours turns it toward the goal).
-planner: {others: snapshot}
+# facing away, stays there (ours turns it toward the goal). Every other agent has an entry in
+# every H-signature (ours: the 7 nearest, which is all of them up to N = 8).
+planner: {others: snapshot, neighbours: 20}
 homotopy: {selection: potential, free_candidate: false, goal_turn: false}
 prediction: {mode: player}
 game: {fallback: brake}

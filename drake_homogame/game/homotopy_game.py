@@ -360,7 +360,7 @@ class HomotopyGame:
                 penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
             cached, retry = self._cached(m, k, classes[k], cache_age)
             absent = self.absent_pairs(candidates[k]) if k < len(candidates) else None
-            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False, absent))
+            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False, False, absent))
 
         tol = s.simulation.goal_tolerance
 
@@ -421,7 +421,7 @@ class HomotopyGame:
             # NH-ORCA's step (below) gets the robots moving
             cached, retry = self._cached(m, K, None, cache_age)
             order.append(K)
-            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, None))
+            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None))
             free = solve_candidate(self.ocp, *tasks[-1])
             results.append(None if escapes and free.success and self._jammed(free.states, x) else free)
         if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
@@ -431,7 +431,7 @@ class HomotopyGame:
             again = [n for n, (r, t) in enumerate(zip(results, tasks))
                      if r is not None and t[3] is not None and not t[7]]
             redo = self.solver.solve_in_order([tasks[n][:3] + (None, ()) + tasks[n][5:7] + (False, True)
-                                               + tasks[n][8:] for n in again], solve_candidate)
+                                               + tasks[n][9:] for n in again], solve_candidate)
             for n, r in zip(again, redo):
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r
@@ -474,6 +474,7 @@ class HomotopyGame:
         best = int(np.argmin(costs))
         tick = success_tick(solutions[best])
         turning, turn_commands, stood = self._goal_turn(x, m, solutions[best].states)
+        turning &= self._driven  # a scripted player's command is its script's
         command = np.where(turning[:, None], turn_commands, tick.command)
         selected = classes[best]
         switches = 0 if previous_class is None else int(

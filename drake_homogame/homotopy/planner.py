@@ -229,8 +229,10 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     """
     nodes, edges = graph.nodes, graph.edges
     V, m = len(nodes), len(centers)
-    if m == 0:
-        return {(): [0, 1]} if edges[0, 1] else {}
+    if m == 0 and edges[0, 1]:
+        return {(): [0, 1]}
+    # (m == 0 and no direct edge: the disks of agents outside the neighbourhood block it; the
+    # search below finds the one class's shortest path round them)
     A = segment_angles(nodes[:, None, :], nodes[None, :, :], centers)          # (V, V, m)
     tri = np.rint((A[0][:, None, :] + A - A[0][None, :, :]) / (2 * np.pi)).astype(np.int64)
     C = 3 ** m
