@@ -130,6 +130,7 @@ SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the b
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
+WAIT_PATIENCE = 2.0  # the deadlock watch waits this many times longer for a robot whose plan drives on
 ALIGNED = np.radians(15.0)  # homotopy.goal_turn: facing the goal within this, the game drives
 
 
@@ -268,10 +269,11 @@ class HomotopyGame:
 
     def _watch(self, x: np.ndarray, m: dict) -> dict:
         """The deadlock watch: while the free candidate is applied, a player short of its goal
-        that moved less than STALL_SPEED this tick, and whose applied plan keeps it standing
-        (it moves less than JAM_SPEED on average over the horizon; a player whose plan waits
-        for the others and then drives on is not in a deadlock), has stood still one dt
-        longer; once one has
+        that moved less than STALL_SPEED this tick has stood still one dt longer if its
+        applied plan keeps it standing (it moves less than JAM_SPEED on average over the
+        horizon), dt / WAIT_PATIENCE if the plan drives on (most such waits end by themselves:
+        handing them to a class cost time; a jam round a person standing in the crossing
+        plans to drive on every tick and never does); once one has
         stood ``homotopy.stall_time``, the free candidate stays out for as long again, so a
         homotopy class breaks the deadlock (the baseline game's own, e.g. in
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
@@ -283,8 +285,9 @@ class HomotopyGame:
         if m["watch_valid"][0] > 0.5 and was_free:
             moved = np.hypot(*(x[:, :2] - m["last_positions"]).T)
             plan = m["states"]  # the free plan applied at the last tick
-            waits = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
-            stalled = np.where((moved < STALL_SPEED * dt) & away & waits, m["stalled_for"] + dt, 0.0)
+            stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
+            rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
+            stalled = np.where((moved < STALL_SPEED * dt) & away, m["stalled_for"] + rate * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
             blocked, stalled = stall, np.zeros(len(x))
