@@ -362,3 +362,24 @@ def test_a_robot_short_of_its_goal_and_facing_away_turns_and_arrives(solver, goa
         assert metrics["goal_turns"] > 0
     else:
         assert not r1["reached"] and metrics.get("goal_turns", 0) == 0
+
+
+def test_the_deadlock_watch_waits_longer_for_a_robot_whose_plan_drives_on(crossing):
+    """A robot standing under the free candidate counts towards a deadlock at full rate while
+    its plan stands too, at 1 / WAIT_PATIENCE while the plan says it will drive on (a wait
+    that usually ends by itself; a jam round a standing person still gets caught)."""
+    from drake_homogame.game.homotopy_game import WAIT_PATIENCE
+
+    game = HomotopyGame(crossing)
+    x, _ = _mid_crossing(crossing, 0.3)
+    T, dt = crossing.control.horizon, crossing.control.dt
+    m = game._packer.unpack(game.initial_memory())
+    standing = np.repeat(x[:, None, :], T + 1, axis=1)
+    driving = standing.copy()
+    driving[1, :, 0] += np.linspace(0.0, 1.0, T + 1)  # R2's plan drives 1 m
+    m.update(watch_valid=[1.0], free_applied=[1.0], last_positions=x[:, :2].copy(), states=driving)
+    stalled = game._watch(x, m)["stalled_for"]
+    np.testing.assert_allclose(stalled, [dt, dt / WAIT_PATIENCE, dt])
+    m.update(states=standing, stalled_for=np.full(3, crossing.homotopy.stall_time - dt))
+    watch = game._watch(x, m)
+    assert watch["free_blocked"][0] == crossing.homotopy.stall_time  # caught: the free candidate is out
