@@ -54,6 +54,7 @@ from ..references import arc_lengths, points_at_arc_length
 
 from .signatures import NAMES, segment_angles, swept_angles, winding_codes
 
+DENSE_STATES = 1 << 16  # the class search indexes its states directly up to this many (node, class) pairs
 NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to start or goal
 
 
@@ -245,10 +246,20 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     def digits(c):
         return (c[:, None] // powers) % 3 - 1
 
-    # reached states, sorted by key: distance, predecessor (node, class)
-    keys = np.array([zero], dtype=np.int64)
-    dist = np.zeros(1)
-    pred = np.full((1, 2), -1, dtype=np.int64)
+    # reached states: distance, predecessor (node, class); indexed by key directly while the
+    # V 3^m states are few (DENSE_STATES: cheaper than searching), else kept sorted by key
+    dense = V * C <= DENSE_STATES
+    if dense:
+        keys = None
+        reached = np.zeros(V * C, bool)
+        reached[zero] = True
+        dist = np.full(V * C, np.inf)
+        dist[zero] = 0.0
+        pred = np.full((V * C, 2), -1, dtype=np.int64)
+    else:
+        keys = np.array([zero], dtype=np.int64)
+        dist = np.zeros(1)
+        pred = np.full((1, 2), -1, dtype=np.int64)
     us, cs, ds = np.zeros(1, np.int64), np.array([zero], np.int64), np.zeros(1)   # the frontier
     expanded = transitions = 0
     for _ in range(max_edges):
@@ -276,32 +287,42 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
         first[1:] = sorted_key[1:] != sorted_key[:-1]
         best = order[first]
         tk, tv, tc, tl, src = key[best], target_v[best], target_c[best], cand[best], f_idx[best]
-        at = np.searchsorted(keys, tk)
-        found = at < len(keys)
-        found[found] = keys[at[found]] == tk[found]
-        old = np.full(len(tk), np.inf)
-        old[found] = dist[at[found]]
-        better = tl < old - 1e-12
         src_state = np.stack([us[src], cs[src]], axis=1)
-        update = better & found
-        dist[at[update]] = tl[update]
-        pred[at[update]] = src_state[update]
-        new = better & ~found
-        keys = np.insert(keys, at[new], tk[new])
-        dist = np.insert(dist, at[new], tl[new])
-        pred = np.insert(pred, at[new], src_state[new], axis=0)
+        if dense:
+            better = tl < dist[tk] - 1e-12
+            dist[tk[better]] = tl[better]
+            pred[tk[better]] = src_state[better]
+            reached[tk[better]] = True
+        else:
+            at = np.searchsorted(keys, tk)
+            found = at < len(keys)
+            found[found] = keys[at[found]] == tk[found]
+            old = np.full(len(tk), np.inf)
+            old[found] = dist[at[found]]
+            better = tl < old - 1e-12
+            update = better & found
+            dist[at[update]] = tl[update]
+            pred[at[update]] = src_state[update]
+            new = better & ~found
+            keys = np.insert(keys, at[new], tk[new])
+            dist = np.insert(dist, at[new], tl[new])
+            pred = np.insert(pred, at[new], src_state[new], axis=0)
         go_on = better & (tv != 1)  # the goal is not expanded further
         us, cs, ds = tv[go_on], tc[go_on], tl[go_on]
     if work is not None:
-        for name, value in (("expanded", expanded), ("transitions", transitions), ("states", len(keys))):
+        states = int(reached.sum()) if dense else len(keys)
+        for name, value in (("expanded", expanded), ("transitions", transitions), ("states", states)):
             work[name] = work.get(name, 0) + int(value)
 
     out = {}
+    if dense:
+        keys = np.flatnonzero(reached)
     lo, hi = np.searchsorted(keys, [C, 2 * C])
     for c in keys[lo:hi] - C:   # the goal's states, in class order
         path, v, cc = [1], 1, int(c)
         while v != 0:
-            v, cc = (int(x) for x in pred[np.searchsorted(keys, v * C + cc)])
+            k = v * C + cc
+            v, cc = (int(x) for x in pred[k if dense else np.searchsorted(keys, k)])
             path.append(v)
         out[tuple(int(d) for d in digits(np.array([c]))[0])] = path[::-1]
     return out
