@@ -33,8 +33,8 @@ from ..homotopy.signatures import ABSENT, winding_codes
 from ..references import arc_lengths, path_progress
 from ..prediction import Roles
 from ..dynamics import wrap_angle
-from .mpc import (Packer, PlanMemory, escape_commands, fallback_tick, obstacle_margin, shifted_guess,
-                  solve_warm_then_cold, success_tick)
+from .mpc import (Packer, PlanMemory, brake_command, escape_commands, fallback_tick, obstacle_margin,
+                  shifted_guess, solve_warm_then_cold, success_tick)
 from . import make_ocp
 
 
@@ -283,11 +283,10 @@ class HomotopyGame:
         was_free = m["free_applied"][0] > 0.5
         stalled = np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
-            moved = np.hypot(*(x[:, :2] - m["last_positions"]).T)
             plan = m["states"]  # the free plan applied at the last tick
             stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
-            stalled = np.where((moved < STALL_SPEED * dt) & away, m["stalled_for"] + rate * dt, 0.0)
+            stalled = np.where(self._stood_still(x, m) & away, m["stalled_for"] + rate * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
             blocked, stalled = stall, np.zeros(len(x))
@@ -304,17 +303,22 @@ class HomotopyGame:
         delta = self.goals - x[:, :2]
         distance = np.hypot(*delta.T)
         error = wrap_angle(np.arctan2(delta[:, 1], delta[:, 0]) - x[:, 2])
-        moved = (np.hypot(*(x[:, :2] - m["last_positions"]).T) if m["watch_valid"][0] > 0.5
-                 else np.full(len(x), np.inf))
         plan_moves = np.hypot(*(states[:, -1, :2] - x[:, :2]).T)
         stuck = (self._short_of_goals(x) & (distance <= lim.v_max * c.horizon * c.dt)
-                 & (np.abs(error) > ALIGNED) & (moved < STALL_SPEED * c.dt)
+                 & (np.abs(error) > ALIGNED) & self._stood_still(x, m)
                  & (plan_moves < STALL_SPEED * c.horizon * c.dt))
         stood = np.where(stuck, m["goal_turn_for"] + c.dt, 0.0) if s.homotopy.goal_turn else np.zeros(len(x))
         turning = stood >= s.homotopy.stall_time - 1e-9
-        commands = np.stack([np.clip(np.zeros(len(x)), lim.v_min, lim.v_max),
-                             np.clip(error / c.dt, lim.omega_min, lim.omega_max)], axis=1)
+        commands = brake_command(len(x), lim)
+        commands[:, 1] = np.clip(error / c.dt, lim.omega_min, lim.omega_max)
         return turning, commands, stood
+
+    def _stood_still(self, x: np.ndarray, m: dict) -> np.ndarray:
+        """(P,) the players (states ``x``) that moved less than STALL_SPEED since the last
+        tick (``m``'s positions; none without them): the deadlock watch's and the goal turn's."""
+        if m["watch_valid"][0] <= 0.5:
+            return np.zeros(len(x), bool)
+        return np.hypot(*(x[:, :2] - m["last_positions"]).T) < STALL_SPEED * self.scenario.control.dt
 
     def _short_of_goals(self, x: np.ndarray) -> np.ndarray:
         """(P,) the players (states ``x``) farther from their goals than the goal tolerance."""

@@ -222,9 +222,9 @@ def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: Plann
 def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: dict | None = None):
     """Shortest path start -> goal per reachable class; returns {codes: node list}.
 
-    States (node v, partial class c: base-3 digits, one per center) are stored only once
-    reached, sorted by their key v 3^m + c, so memory and work follow the states reached, not
-    the 3^m classes. Rounds of relaxation along one more edge, at most ``max_edges``; per state
+    States (node v, partial class c: base-3 digits, one per center) have the key v 3^m + c;
+    up to DENSE_STATES of them are indexed by key directly, beyond that only those reached are
+    stored, sorted by key, so memory and work follow the states reached, not the 3^m classes. Rounds of relaxation along one more edge, at most ``max_edges``; per state
     the cheapest transition (ties: the first in key order). ``work`` (optional) accumulates
     ``expanded`` (states expanded), ``transitions`` (edges tried) and ``states`` (reached).
     """
