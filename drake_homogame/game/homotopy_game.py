@@ -172,7 +172,8 @@ class HomotopyGame:
             # deadlock watch on the free candidate: where the players were, how long each has
             # stood still short of its goal, how long the free candidate stays out, and whether
             # it was applied as a candidate at the last tick
-            "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
+            "last_positions": (P, 2), "stalled_for": (P,), "yielded_for": (P,), "free_blocked": (1,),
+            "watch_valid": (1,),
             "free_applied": (1,), "goal_turn_for": (P,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
             "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
@@ -276,7 +277,8 @@ class HomotopyGame:
         handing them to a class cost time; a jam round a person standing in the crossing
         plans to drive on every tick and never does), and not at all while another agent
         that can come within the separation of it over the horizon passes (it is yielding to
-        that one: a jam that is clearing, not a deadlock); once one has
+        that one: a jam that is clearing, not a deadlock), for at most ``stall_time`` of one
+        stand (a robot circling near a jam does not hide it for good); once one has
         stood ``homotopy.stall_time``, the free candidate stays out for as long again, so a
         homotopy class breaks the deadlock (the baseline game's own, e.g. in
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
@@ -285,18 +287,21 @@ class HomotopyGame:
         x = x_all[self.roles.players]
         away = self._short_of_goals(x)
         was_free = m["free_applied"][0] > 0.5
-        stalled = np.zeros(len(x))
+        stalled, yielded = np.zeros(len(x)), np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
             plan = m["states"]  # the free plan applied at the last tick
             stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
-            rate = np.where(self._yielding(x_all, m, velocities), 0.0, rate)
-            stalled = np.where(self._stood_still(x, m) & away, m["stalled_for"] + rate * dt, 0.0)
+            waiting = self._stood_still(x, m) & away
+            yielding = self._yielding(x_all, m, velocities) & (m["yielded_for"] < stall - 1e-9)
+            rate = np.where(yielding, 0.0, rate)
+            stalled = np.where(waiting, m["stalled_for"] + rate * dt, 0.0)
+            yielded = np.where(waiting, m["yielded_for"] + yielding * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
-            blocked, stalled = stall, np.zeros(len(x))
-        return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
-                "watch_valid": [1.0]}
+            blocked, stalled, yielded = stall, np.zeros(len(x)), np.zeros(len(x))
+        return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "yielded_for": yielded,
+                "free_blocked": [blocked], "watch_valid": [1.0]}
 
     def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray):
         """``homotopy.goal_turn``: (P,) the players to turn in place toward their goals this
