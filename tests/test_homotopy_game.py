@@ -397,7 +397,9 @@ def test_the_deadlock_watch_does_not_count_a_wait_for_a_robot_passing_by(crossin
     m.update(watch_valid=[1.0], free_applied=[1.0], last_positions=x[:, :2].copy(), states=standing)
     now = x.copy()
     now[2, :2] += v_ref * dt * np.array([np.cos(x[2, 2]), np.sin(x[2, 2])])  # R3 drives on at v_ref
-    stalled = game._watch(now, m)["stalled_for"]
+    watch = game._watch(now, m)
+    stalled = watch["stalled_for"]
+    np.testing.assert_allclose(watch["yielded_for"], [dt, dt, 0.0])  # the pause is bounded by this
     near = np.hypot(*(x[:2, :2] - x[2, :2]).T) < game.separation + crossing.limits.v_max * T * dt
     assert near.all()  # mid-crossing, R3 is within reach of both
     np.testing.assert_allclose(stalled, [0.0, 0.0, 0.0])  # R1 and R2 yield; R3 moved

@@ -130,7 +130,7 @@ SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the b
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
-PASSING = 0.4  # of v_ref: an agent at least this fast passes by (the deadlock watch does not count waiting for it)
+PASSING = 0.4  # of v_ref: a player at least this fast passes by (the deadlock watch does not count waiting for it)
 WAIT_PATIENCE = 2.0  # the deadlock watch waits this many times longer for a robot whose plan drives on
 ALIGNED = np.radians(15.0)  # homotopy.goal_turn: facing the goal within this, the game drives
 
@@ -170,8 +170,9 @@ class HomotopyGame:
             **PlanMemory.shapes(P, T),
             "has_previous": (1,), "previous_class": (P, C), "previous_free": (1,),
             # deadlock watch on the free candidate: where the players were, how long each has
-            # stood still short of its goal, how long the free candidate stays out, and whether
-            # it was applied as a candidate at the last tick
+            # stood still short of its goal (and of that, yielded to a passing agent), how
+            # long the free candidate stays out, and whether it was applied as a candidate at
+            # the last tick
             "last_positions": (P, 2), "stalled_for": (P,), "yielded_for": (P,), "free_blocked": (1,),
             "watch_valid": (1,),
             "free_applied": (1,), "goal_turn_for": (P,),
@@ -269,13 +270,13 @@ class HomotopyGame:
                 return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry
         return None, ()
 
-    def _watch(self, x_all: np.ndarray, m: dict, velocities=None) -> dict:
+    def _watch(self, x: np.ndarray, m: dict) -> dict:
         """The deadlock watch: while the free candidate is applied, a player short of its goal
         that moved less than STALL_SPEED this tick has stood still one dt longer if its
         applied plan keeps it standing (it moves less than JAM_SPEED on average over the
         horizon), dt / WAIT_PATIENCE if the plan drives on (most such waits end by themselves:
         handing them to a class cost time; a jam round a person standing in the crossing
-        plans to drive on every tick and never does), and not at all while another agent
+        plans to drive on every tick and never does), and not at all while another player
         that can come within the separation of it over the horizon passes (it is yielding to
         that one: a jam that is clearing, not a deadlock), for at most ``stall_time`` of one
         stand (a robot circling near a jam does not hide it for good); once one has
@@ -284,7 +285,6 @@ class HomotopyGame:
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
         count, so the free candidate comes back after ``stall_time`` even if no class does."""
         dt, stall = self.scenario.control.dt, self.scenario.homotopy.stall_time
-        x = x_all[self.roles.players]
         away = self._short_of_goals(x)
         was_free = m["free_applied"][0] > 0.5
         stalled, yielded = np.zeros(len(x)), np.zeros(len(x))
@@ -293,7 +293,7 @@ class HomotopyGame:
             stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
             waiting = self._stood_still(x, m) & away
-            yielding = self._yielding(x_all, m, velocities) & (m["yielded_for"] < stall - 1e-9)
+            yielding = self._yielding(x, m) & (m["yielded_for"] < stall - 1e-9)
             rate = np.where(yielding, 0.0, rate)
             stalled = np.where(waiting, m["stalled_for"] + rate * dt, 0.0)
             yielded = np.where(waiting, m["yielded_for"] + yielding * dt, 0.0)
@@ -323,24 +323,18 @@ class HomotopyGame:
         commands[:, 1] = np.clip(error / c.dt, lim.omega_min, lim.omega_max)
         return turning, commands, stood
 
-    def _yielding(self, x_all: np.ndarray, m: dict, velocities=None) -> np.ndarray:
-        """(P,) the players with another agent passing (a player that moved at PASSING v_ref
-        or faster since the last tick, a predicted agent estimated that fast) within the
-        separation plus v_max T dt of them: what they stand for may be that agent passing.
-        A jam creeps slower than that, so its deadlock is still caught."""
-        lim, c = self.scenario.limits, self.scenario.control
-        fast = PASSING * c.v_ref
-        x = x_all[self.roles.players]
-        moving = np.zeros(len(x_all), bool)
-        moving[self.roles.players] = np.hypot(*(x[:, :2] - m["last_positions"]).T) >= fast * c.dt
-        if velocities is not None:
-            speeds = np.hypot(*np.asarray(velocities)[self.roles.predicted].T)
-            moving[self.roles.predicted] = speeds >= fast
-        reach = self.separation + lim.v_max * c.horizon * c.dt
-        p = x_all[:, :2]
-        near = np.hypot(*(p[self.roles.players, None] - p[None]).transpose(2, 0, 1)) < reach
-        near[np.arange(len(self.roles.players)), self.roles.players] = False
-        return (near & moving[None]).any(axis=1)
+    def _yielding(self, x: np.ndarray, m: dict) -> np.ndarray:
+        """(P,) the players (states ``x``) with another player within the separation plus
+        v_max T dt of them that moved at PASSING v_ref or faster since the last tick: what
+        they stand for may be that one passing, the game's own jam clearing. A jam creeps
+        slower than that, so its deadlock is still caught; an agent the game does not command
+        does not count (standing for a walker who never yields is what the watch is for)."""
+        c = self.scenario.control
+        passing = np.hypot(*(x[:, :2] - m["last_positions"]).T) >= PASSING * c.v_ref * c.dt
+        reach = self.separation + self.scenario.limits.v_max * c.horizon * c.dt
+        near = np.hypot(*(x[:, None, :2] - x[None, :, :2]).transpose(2, 0, 1)) < reach
+        np.fill_diagonal(near, False)
+        return (near & passing[None]).any(axis=1)
 
     def _stood_still(self, x: np.ndarray, m: dict) -> np.ndarray:
         """(P,) the players (states ``x``) that moved less than STALL_SPEED since the last
@@ -387,7 +381,7 @@ class HomotopyGame:
         iterates = [None] * S  # last iterates of failed candidates (SQP-RTI retry)
         by_arrival = s.homotopy.selection == "arrival"
         lam = s.homotopy.lambda_time if by_arrival else s.homotopy.lambda_pen
-        watch = self._watch(x_all, m, velocities)
+        watch = self._watch(x, m)
         # solved in this order: the free candidate first (its score bounds the others'), then Pi_top
         order = ([K] if self.free and watch["free_blocked"][0] <= 0 else []) + list(range(len(candidates)))
         tasks = []
