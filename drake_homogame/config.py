@@ -204,9 +204,7 @@ class HomotopyConfig:
     homotopy candidate does better, so choosing a class is never forced on the agents. Its
     deadlocks (the baseline game's) are watched: once a player short of its goal has stood
     still for ``stall_time`` seconds under it with a plan that keeps it standing (twice as
-    long with a plan that drives on; the wait does not count while another player within
-    reach of it passes at ``homotopy_game.PASSING`` v_ref or faster, for at most
-    ``stall_time`` of one stand), it stays out for as long again.
+    long with a plan that drives on), it stays out for as long again.
 
     ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
     agents, by which a homotopy candidate must beat the free candidate to replace it (once;

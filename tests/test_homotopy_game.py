@@ -383,32 +383,3 @@ def test_the_deadlock_watch_waits_longer_for_a_robot_whose_plan_drives_on(crossi
     m.update(states=standing, stalled_for=np.full(3, crossing.homotopy.stall_time - dt))
     watch = game._watch(x, m)
     assert watch["free_blocked"][0] == crossing.homotopy.stall_time  # caught: the free candidate is out
-
-
-def test_the_deadlock_watch_does_not_count_a_wait_for_a_robot_passing_by(crossing):
-    """A robot standing under the free candidate while a robot near it drives past at speed
-    is yielding (a jam that is clearing), not deadlocked: its wait does not count, for up to
-    stall_time; a robot passing far away does not pause it, nor does one creeping as a jam does."""
-    game = HomotopyGame(crossing)
-    x, _ = _mid_crossing(crossing, 0.3)
-    T, dt, v_ref = crossing.control.horizon, crossing.control.dt, crossing.control.v_ref
-    m = game._packer.unpack(game.initial_memory())
-    standing = np.repeat(x[:, None, :], T + 1, axis=1)
-    m.update(watch_valid=[1.0], free_applied=[1.0], last_positions=x[:, :2].copy(), states=standing)
-    now = x.copy()
-    now[2, :2] += v_ref * dt * np.array([np.cos(x[2, 2]), np.sin(x[2, 2])])  # R3 drives on at v_ref
-    watch = game._watch(now, m)
-    stalled = watch["stalled_for"]
-    np.testing.assert_allclose(watch["yielded_for"], [dt, dt, 0.0])  # the pause is bounded by this
-    near = np.hypot(*(x[:2, :2] - x[2, :2]).T) < game.separation + crossing.limits.v_max * T * dt
-    assert near.all()  # mid-crossing, R3 is within reach of both
-    np.testing.assert_allclose(stalled, [0.0, 0.0, 0.0])  # R1 and R2 yield; R3 moved
-    m_long = dict(m, yielded_for=np.full(3, crossing.homotopy.stall_time))
-    np.testing.assert_allclose(game._watch(now, m_long)["stalled_for"][:2], [dt, dt])  # for a while only
-    creeping = x.copy()
-    creeping[2, :2] += 0.1 * dt * np.array([np.cos(x[2, 2]), np.sin(x[2, 2])])  # a jam's creep
-    np.testing.assert_allclose(game._watch(creeping, m)["stalled_for"][:2], [dt, dt])
-    far = now.copy()
-    far[2, :2] = x[2, :2] + 50.0  # R3 passes far from the crossing
-    m_far = dict(m, last_positions=np.vstack([x[:2, :2], far[2, :2] - (now[2, :2] - x[2, :2])]))
-    np.testing.assert_allclose(game._watch(far, m_far)["stalled_for"][:2], [dt, dt])

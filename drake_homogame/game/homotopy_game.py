@@ -130,7 +130,6 @@ SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the b
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
 JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
-PASSING = 0.4  # of v_ref: a player at least this fast passes by (the deadlock watch does not count waiting for it)
 WAIT_PATIENCE = 2.0  # the deadlock watch waits this many times longer for a robot whose plan drives on
 ALIGNED = np.radians(15.0)  # homotopy.goal_turn: facing the goal within this, the game drives
 
@@ -170,11 +169,9 @@ class HomotopyGame:
             **PlanMemory.shapes(P, T),
             "has_previous": (1,), "previous_class": (P, C), "previous_free": (1,),
             # deadlock watch on the free candidate: where the players were, how long each has
-            # stood still short of its goal (and of that, yielded to a passing agent), how
-            # long the free candidate stays out, and whether it was applied as a candidate at
-            # the last tick
-            "last_positions": (P, 2), "stalled_for": (P,), "yielded_for": (P,), "free_blocked": (1,),
-            "watch_valid": (1,),
+            # stood still short of its goal, how long the free candidate stays out, and whether
+            # it was applied as a candidate at the last tick
+            "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
             "free_applied": (1,), "goal_turn_for": (P,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
             "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
@@ -276,10 +273,7 @@ class HomotopyGame:
         applied plan keeps it standing (it moves less than JAM_SPEED on average over the
         horizon), dt / WAIT_PATIENCE if the plan drives on (most such waits end by themselves:
         handing them to a class cost time; a jam round a person standing in the crossing
-        plans to drive on every tick and never does), and not at all while another player
-        that can come within the separation of it over the horizon passes (it is yielding to
-        that one: a jam that is clearing, not a deadlock), for at most ``stall_time`` of one
-        stand (a robot circling near a jam does not hide it for good); once one has
+        plans to drive on every tick and never does); once one has
         stood ``homotopy.stall_time``, the free candidate stays out for as long again, so a
         homotopy class breaks the deadlock (the baseline game's own, e.g. in
         diagrams/symmetric_crossing.yaml). Ticks under a homotopy class or a fallback do not
@@ -287,21 +281,17 @@ class HomotopyGame:
         dt, stall = self.scenario.control.dt, self.scenario.homotopy.stall_time
         away = self._short_of_goals(x)
         was_free = m["free_applied"][0] > 0.5
-        stalled, yielded = np.zeros(len(x)), np.zeros(len(x))
+        stalled = np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
             plan = m["states"]  # the free plan applied at the last tick
             stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
-            waiting = self._stood_still(x, m) & away
-            yielding = self._yielding(x, m) & (m["yielded_for"] < stall - 1e-9)
-            rate = np.where(yielding, 0.0, rate)
-            stalled = np.where(waiting, m["stalled_for"] + rate * dt, 0.0)
-            yielded = np.where(waiting, m["yielded_for"] + yielding * dt, 0.0)
+            stalled = np.where(self._stood_still(x, m) & away, m["stalled_for"] + rate * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
-            blocked, stalled, yielded = stall, np.zeros(len(x)), np.zeros(len(x))
-        return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "yielded_for": yielded,
-                "free_blocked": [blocked], "watch_valid": [1.0]}
+            blocked, stalled = stall, np.zeros(len(x))
+        return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
+                "watch_valid": [1.0]}
 
     def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray):
         """``homotopy.goal_turn``: (P,) the players to turn in place toward their goals this
@@ -322,19 +312,6 @@ class HomotopyGame:
         commands = brake_command(len(x), lim)
         commands[:, 1] = np.clip(error / c.dt, lim.omega_min, lim.omega_max)
         return turning, commands, stood
-
-    def _yielding(self, x: np.ndarray, m: dict) -> np.ndarray:
-        """(P,) the players (states ``x``) with another player within the separation plus
-        v_max T dt of them that moved at PASSING v_ref or faster since the last tick: what
-        they stand for may be that one passing, the game's own jam clearing. A jam creeps
-        slower than that, so its deadlock is still caught; an agent the game does not command
-        does not count (standing for a walker who never yields is what the watch is for)."""
-        c = self.scenario.control
-        passing = np.hypot(*(x[:, :2] - m["last_positions"]).T) >= PASSING * c.v_ref * c.dt
-        reach = self.separation + self.scenario.limits.v_max * c.horizon * c.dt
-        near = np.hypot(*(x[:, None, :2] - x[None, :, :2]).transpose(2, 0, 1)) < reach
-        np.fill_diagonal(near, False)
-        return (near & passing[None]).any(axis=1)
 
     def _stood_still(self, x: np.ndarray, m: dict) -> np.ndarray:
         """(P,) the players (states ``x``) that moved less than STALL_SPEED since the last
