@@ -223,10 +223,12 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     """Shortest path start -> goal per reachable class; returns {codes: node list}.
 
     States (node v, partial class c: base-3 digits, one per center) have the key v 3^m + c;
-    up to DENSE_STATES of them are indexed by key directly, beyond that only those reached are
-    stored, sorted by key, so memory and work follow the states reached, not the 3^m classes. Rounds of relaxation along one more edge, at most ``max_edges``; per state
-    the cheapest transition (ties: the first in key order). ``work`` (optional) accumulates
-    ``expanded`` (states expanded), ``transitions`` (edges tried) and ``states`` (reached).
+    up to DENSE_STATES of them are indexed by key directly (reached: finite distance), beyond
+    that only those reached are stored, sorted by key, so memory and work follow the states
+    reached, not the 3^m classes. Rounds of relaxation along one more edge, at most
+    ``max_edges``; per state the cheapest transition (ties: the first in key order). ``work``
+    (optional) accumulates ``expanded`` (states expanded), ``transitions`` (edges tried) and
+    ``states`` (reached).
     """
     nodes, edges = graph.nodes, graph.edges
     V, m = len(nodes), len(centers)
@@ -251,8 +253,6 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     dense = V * C <= DENSE_STATES
     if dense:
         keys = None
-        reached = np.zeros(V * C, bool)
-        reached[zero] = True
         dist = np.full(V * C, np.inf)
         dist[zero] = 0.0
         pred = np.full((V * C, 2), -1, dtype=np.int64)
@@ -292,7 +292,6 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
             better = tl < dist[tk] - 1e-12
             dist[tk[better]] = tl[better]
             pred[tk[better]] = src_state[better]
-            reached[tk[better]] = True
         else:
             at = np.searchsorted(keys, tk)
             found = at < len(keys)
@@ -310,13 +309,13 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
         go_on = better & (tv != 1)  # the goal is not expanded further
         us, cs, ds = tv[go_on], tc[go_on], tl[go_on]
     if work is not None:
-        states = int(reached.sum()) if dense else len(keys)
+        states = int(np.isfinite(dist).sum()) if dense else len(keys)
         for name, value in (("expanded", expanded), ("transitions", transitions), ("states", states)):
             work[name] = work.get(name, 0) + int(value)
 
     out = {}
     if dense:
-        keys = np.flatnonzero(reached)
+        keys = np.flatnonzero(np.isfinite(dist))
     lo, hi = np.searchsorted(keys, [C, 2 * C])
     for c in keys[lo:hi] - C:   # the goal's states, in class order
         path, v, cc = [1], 1, int(c)
