@@ -72,18 +72,16 @@ def test_the_replay_page_shows_the_robots_in_headless_chromium(run_dir, tmp_path
                f"--user-data-dir={tmp_path / 'profile'}"]  # no lookups beyond this machine
     command = [CHROMIUM, "--headless", "--no-sandbox", *offline, "--window-size=800,600",
                "--virtual-time-budget=3000", f"--screenshot={shot}", page.as_uri()]
-    stderr = ""
+    ok, stderr = False, ""
     for _ in range(2):  # headless Chromium now and then hangs (once in a CI rehearsal): kill, try again
         try:
             done = subprocess.run(command, capture_output=True, text=True, timeout=60)
-            stderr = done.stderr
-            if done.returncode == 0 and shot.exists():
-                break
+            ok, stderr = done.returncode == 0 and shot.exists(), done.stderr
         except subprocess.TimeoutExpired as hung:
-            stderr = str(hung.stderr or "")
-            if shot.exists():
-                break  # the screenshot was written before the hang
-    assert shot.exists(), stderr[-2000:]
+            ok, stderr = shot.exists(), str(hung.stderr or "")  # written before the hang
+        if ok:
+            break
+    assert ok, stderr[-2000:]
     image = mpimg.imread(shot)[..., :3]
     assert image.std() > 0.05  # not blank
     for color in TAB10[:3]:    # R1, R2, R3
