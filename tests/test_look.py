@@ -71,14 +71,17 @@ def test_the_replay_page_shows_the_robots_in_headless_chromium(run_dir, tmp_path
                "--disable-sync", "--disable-domain-reliability", "--host-resolver-rules=MAP * ~NOTFOUND",
                f"--user-data-dir={tmp_path / 'profile'}"]  # no lookups beyond this machine
     command = [CHROMIUM, "--headless", "--no-sandbox", *offline, "--window-size=800,600",
-               "--virtual-time-budget=3000", f"--screenshot={shot}", page.as_uri()]
+               "--timeout=5000", f"--screenshot={shot}", page.as_uri()]
+    # --timeout: the shot is taken 5 s after the load starts (the page has drawn by then). The
+    # virtual-time budget used before hung 1 run in 5 on Chromium 150 (both of CI's attempts, once).
     ok, stderr = False, ""
-    for _ in range(2):  # headless Chromium now and then hangs (once in a CI rehearsal): kill, try again
+    for _ in range(2):  # should Chromium hang all the same: kill, try again
         try:
             done = subprocess.run(command, capture_output=True, text=True, timeout=60)
             ok, stderr = done.returncode == 0 and shot.exists(), done.stderr
         except subprocess.TimeoutExpired as hung:
-            ok, stderr = shot.exists(), str(hung.stderr or "")  # written before the hang
+            ok, stderr = shot.exists(), hung.stderr or b""  # written before the hang
+            stderr = stderr.decode(errors="replace") if isinstance(stderr, bytes) else stderr  # bytes, even with text=True
         if ok:
             break
     assert ok, stderr[-2000:]
