@@ -311,7 +311,7 @@ class PrefilterConfig:
     proximity_threshold: float = 1.5
     top_k: int = 4
     search: str = "auto"
-    exhaustive_limit: int = 100000
+    exhaustive_limit: int = 500000
 
 
 @dc.dataclass

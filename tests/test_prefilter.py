@@ -84,3 +84,34 @@ def test_branch_and_bound_returns_the_exhaustive_top_k():
                 np.testing.assert_allclose([c.score for c in search], [c.score for c in exhaustive])
             checked += int(np.prod([len(p) for p in per_agent])) > 10
     assert checked >= 20
+
+
+def test_the_split_scoring_of_many_combinations_ranks_as_scoring_each_one(monkeypatch):
+    """Past SMALL combinations the prefilter scores them by halves (O(N) words each): the same
+    top K, scores and ties as scoring every combination on its own, predicted agents included."""
+    import drake_homogame.homotopy.prefilter as prefilter
+
+    rng = np.random.default_rng(11)
+    params = PrefilterConfig(resample_points=70, proximity_threshold=1.0)  # two bit words
+    for n, paths_each, num_fixed in ((1, 3, 1), (2, 2, 0), (5, 3, 2), (6, 2, 1)):
+        per_agent = []
+        for a in range(n):
+            walks = [np.cumsum(rng.normal(0, 0.05, (60, 2)), axis=0) + rng.uniform(-1.5, 1.5, 2)
+                     for _ in range(paths_each)]
+            walks.append(walks[0])  # ties, broken by combination index
+            per_agent.append([HomotopyPath(a, tuple(j for j in range(n) if j != a), (0,) * (n - 1), w, w, 1.0)
+                              for w in walks])
+        fixed = (np.cumsum(rng.normal(0, 0.05, (num_fixed, 60, 2)), axis=1) + rng.uniform(-1, 1, (num_fixed, 1, 2))
+                 if num_fixed else None)
+        tables = scoring_tables(per_agent, params, DT, fixed)
+        scores = score_all(tables, params)
+        halves = prefilter._halves(tables)
+        np.testing.assert_allclose(prefilter._score_rows(tables, params, halves, 0, halves.sizes[0]).ravel(),
+                                   scores, rtol=1e-12)
+        monkeypatch.setattr(prefilter, "SMALL", 0)
+        for k, worst in ((1, False), (4, False), (len(scores), False), (3, True)):
+            top = prefilter_top_k(per_agent, params, DT, k=k, worst=worst, tables=tables)
+            order = np.lexsort((np.arange(len(scores)), -scores if worst else scores))[:k]
+            assert [np.ravel_multi_index(c.choice, tables.counts) for c in top] == list(order)
+            assert [c.score for c in top] == list(scores[order])
+        monkeypatch.undo()

@@ -29,6 +29,7 @@ from ..config import PrefilterConfig
 from .planner import HomotopyPath
 
 CHUNK = 1 << 18
+SMALL = 1024  # prefilter_top_k scores up to this many combinations directly
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -170,32 +171,116 @@ def score_all(tables: ScoringTables, params: PrefilterConfig) -> np.ndarray:
                            for s in range(0, total, CHUNK)]) if total else np.zeros(0)
 
 
+def _pair_mask(tables: ScoringTables, a: int, b: int) -> np.ndarray:
+    """(M_a, M_b, W): the proximity bits of agent a's paths with agent b's."""
+    return tables.masks[(a, b)] if a < b else tables.masks[(b, a)].transpose(1, 0, 2)
+
+
+@dc.dataclass(frozen=True)
+class _Halves:
+    """The combinations as pairs (r, s), flat index r n_2 + s: r numbers the first ``split``
+    agents' choices, s the rest's. Per agent, its proximity bits with its own half (by r or s)
+    and, per path of its own, with the other half (by the other index): a combination's
+    proximity then costs O(N) words, not the O(N^2) of ``_score_chunk``."""
+
+    sizes: tuple        # (n_1, n_2)
+    choice: tuple       # per half: (agents in it, n_h) path index of each agent
+    base: tuple         # per half: (n_h,) summed lambda_L L + lambda_S S_smooth
+    agents: tuple       # per agent: (its half h, own (n_h, W), other (n_other, M_a, W));
+                        # then per predicted agent: (None, bits by r (n_1, W), bits by s (n_2, W))
+
+
+def _halves(tables: ScoringTables) -> _Halves:
+    counts = [int(c) for c in tables.counts]
+    N, W = len(counts), _words(tables)
+    products = np.cumprod([1] + counts, dtype=np.int64)
+    total = int(products[-1])
+    split = int(np.argmin([abs(int(products[h]) - total // int(products[h])) for h in range(N + 1)]))
+    groups = (range(split), range(split, N))
+    choice = tuple(np.indices([counts[i] for i in g]).reshape(len(g), -1) if len(g)
+                   else np.zeros((0, 1), dtype=np.int64) for g in groups)
+    sizes = tuple(c.shape[1] for c in choice)
+    half_of = [0] * split + [1] * (N - split)
+    row = [i if i < split else i - split for i in range(N)]
+    base = []
+    for g, ch in zip(groups, choice):
+        b = np.zeros(ch.shape[1])
+        for i in g:
+            b = b + tables.base[i][ch[row[i]]]
+        base.append(b)
+    agents = []
+    for a in range(N):
+        h, o = half_of[a], 1 - half_of[a]
+        own = np.zeros((sizes[h], W), dtype=np.uint64)
+        for b in groups[h]:
+            if b != a:
+                own |= _pair_mask(tables, a, b)[choice[h][row[a]], choice[h][row[b]]]
+        for f in range(tables.num_fixed):
+            own |= tables.fixed_masks[(a, f)][choice[h][row[a]]]
+        other = np.zeros((sizes[o], counts[a], W), dtype=np.uint64)
+        for b in groups[o]:
+            other |= _pair_mask(tables, a, b).transpose(1, 0, 2)[choice[o][row[b]]]
+        agents.append((h, own, other))
+    for f in range(tables.num_fixed):  # a predicted agent is crowded when a planned one is near
+        near = [np.zeros((sizes[h], W), dtype=np.uint64) for h in (0, 1)]
+        for a in range(N):
+            near[half_of[a]] |= tables.fixed_masks[(a, f)][choice[half_of[a]][row[a]]]
+        agents.append((None, *near))
+    return _Halves(sizes, choice, tuple(base), tuple(agents))
+
+
+def _score_rows(tables: ScoringTables, params: PrefilterConfig, halves: _Halves, r0: int, r1: int):
+    """Scores (r1 - r0, n_2) of the combinations with first-half index r0 <= r < r1 (flat
+    r n_2 + s); the same as ``_score_chunk`` up to rounding (the halves sum the base apart)."""
+    n2 = halves.sizes[1]
+    crowded = np.zeros((r1 - r0, n2), dtype=np.int64)
+    for a, entry in enumerate(halves.agents):
+        if entry[0] is None:                       # a predicted agent: bits from both halves
+            bits = entry[1][r0:r1, None] | entry[2][None]
+        elif entry[0] == 0:                        # its own bits by r, the second half's by (s, path)
+            path = halves.choice[0][a][r0:r1]
+            bits = entry[1][r0:r1, None] | entry[2][:, path].transpose(1, 0, 2)
+        else:                                      # its own bits by s, the first half's by (r, path)
+            path = halves.choice[1][a - len(halves.choice[0])]
+            bits = entry[1][None] | entry[2][r0:r1][:, path]
+        crowded += np.bitwise_count(bits).sum(axis=-1, dtype=np.int64)
+    base = halves.base[0][r0:r1, None] + halves.base[1][None, :]
+    return base + params.lambda_proximity * (crowded / params.resample_points)
+
+
 def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: PrefilterConfig,
                     dt: float, k: int | None = None, worst: bool = False,
                     tables: ScoringTables | None = None, fixed=None) -> list[JointCandidate]:
     """Pi_top: the k best (or, with ``worst``, the k worst) combinations, best first
-    (``fixed``: see ``scoring_tables``)."""
+    (``fixed``: see ``scoring_tables``). Every combination is scored (past ``SMALL`` of them by
+    ``_score_rows``, block by block, keeping those within rounding of the k-th); the kept are
+    scored exactly (``_score_chunk``) and the k best taken, ties by combination index."""
     k = params.top_k if k is None else k
     if any(len(p) == 0 for p in per_agent):
         return []
     tables = tables or scoring_tables(per_agent, params, dt, fixed)
     total = int(np.prod(tables.counts))
     sign = -1.0 if worst else 1.0
-    keep_idx = np.zeros(0, dtype=np.int64)
-    keep_score = np.zeros(0)
-    for start in range(0, total, CHUNK):
-        flat = np.arange(start, min(start + CHUNK, total), dtype=np.int64)
-        s = sign * _score_chunk(tables, params, flat)[0]
-        idx = np.concatenate([keep_idx, flat])
-        sc = np.concatenate([keep_score, s])
-        if len(sc) > k:
-            part = np.argpartition(sc, k - 1)[:k]
-            # Keep every combination tied with the k-th, so ties resolve by index below.
-            kth = sc[part].max()
-            part = np.flatnonzero(sc <= kth)
-            idx, sc = idx[part], sc[part]
-        keep_idx, keep_score = idx, sc
-    order = np.lexsort((keep_idx, keep_score))[:k]
+    if total <= SMALL:  # few: score them all exactly at once
+        keep_idx = np.arange(total, dtype=np.int64)
+    else:
+        halves = _halves(tables)
+        n1, n2 = halves.sizes
+        keep_idx, keep_score = np.zeros(0, dtype=np.int64), np.zeros(0)
+        rows = max(1, CHUNK // n2)
+        for r0 in range(0, n1, rows):
+            r1 = min(r0 + rows, n1)
+            idx = np.concatenate([keep_idx, np.arange(r0 * n2, r1 * n2, dtype=np.int64)])
+            sc = np.concatenate([keep_score, sign * _score_rows(tables, params, halves, r0, r1).ravel()])
+            if len(sc) > k:
+                kth = sc[np.argpartition(sc, k - 1)[:k]].max()
+                # Keep every combination within rounding of the k-th (ties resolve by index below).
+                part = np.flatnonzero(sc <= kth + 1e-9 * (1.0 + abs(kth)))
+                idx, sc = idx[part], sc[part]
+            keep_idx, keep_score = idx, sc
+    exact = sign * np.concatenate([_score_chunk(tables, params, keep_idx[s:s + CHUNK])[0]
+                                   for s in range(0, len(keep_idx), CHUNK)])
+    order = np.lexsort((keep_idx, exact))[:k]
     choices = np.transpose(np.unravel_index(keep_idx[order], tables.counts))
     return _candidates(per_agent, tables, params, [tuple(int(c) for c in row) for row in choices])
 
