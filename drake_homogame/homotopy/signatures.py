@@ -29,13 +29,13 @@ ON_SEGMENT_TOL = 1e-9
 def segment_angles(a: np.ndarray, b: np.ndarray, centers: np.ndarray) -> np.ndarray:
     """Signed angle swept by segments a -> b as seen from each center: (..., n_centers).
 
-    ``a`` and ``b`` are (..., 2); ``centers`` is (n_centers, 2).
+    ``a`` and ``b`` are (..., 2); ``centers`` is (n_centers, 2). Per coordinate: contiguous
+    arrays (the class search's V x V x m and every smoothed path's check).
     """
-    va = a[..., None, :] - centers
-    vb = b[..., None, :] - centers
-    cross = va[..., 0] * vb[..., 1] - va[..., 1] * vb[..., 0]
-    dot = va[..., 0] * vb[..., 0] + va[..., 1] * vb[..., 1]
-    return np.arctan2(cross, dot)
+    cx, cy = centers[:, 0], centers[:, 1]
+    ax, ay = a[..., 0, None] - cx, a[..., 1, None] - cy
+    bx, by = b[..., 0, None] - cx, b[..., 1, None] - cy
+    return np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
 
 
 def swept_angles(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
