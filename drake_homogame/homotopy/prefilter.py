@@ -126,12 +126,10 @@ def scoring_tables(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilte
         length.append(feats[:, 0])
         smooth.append(feats[:, 1])
         base.append(params.lambda_length * feats[:, 0] + params.lambda_smooth * feats[:, 1])
-    # every pair of paths at once (rows first[i] + c: agent i's path c), then per pair of agents
-    stacked = np.concatenate(resampled)                                        # (sum M, P, 2)
-    first = np.concatenate([[0], np.cumsum([len(R) for R in resampled])])
-    close = _pack_bits(np.linalg.norm(stacked[:, None] - stacked[None], axis=-1) < params.proximity_threshold)
-    masks = {(i, j): np.ascontiguousarray(close[first[i]:first[i + 1], first[j]:first[j + 1]])
-             for i, j in combinations(range(len(per_agent)), 2)}
+    masks = {}
+    for i, j in combinations(range(len(per_agent)), 2):
+        d = np.linalg.norm(resampled[i][:, None] - resampled[j][None], axis=-1)  # (Mi, Mj, P)
+        masks[(i, j)] = _pack_bits(d < params.proximity_threshold)
     fixed_masks = {}
     fixed = np.zeros((0, 1, 2)) if fixed is None else np.asarray(fixed, float)
     for f, trajectory in enumerate(fixed):
