@@ -87,8 +87,11 @@ def test_branch_and_bound_returns_the_exhaustive_top_k():
 
 
 def test_the_split_scoring_of_many_combinations_ranks_as_scoring_each_one(monkeypatch):
-    """Past SMALL combinations the prefilter scores them by halves (O(N) words each): the same
-    top K, scores and ties as scoring every combination on its own, predicted agents included."""
+    """Past SMALL combinations the prefilter scores them by halves (O(N) words each), block by
+    block: the same top K, scores and ties as scoring every combination on its own, predicted
+    agents included, and with bases whose sums round differently per half (near-ties)."""
+    import dataclasses as dc
+
     import drake_homogame.homotopy.prefilter as prefilter
 
     rng = np.random.default_rng(11)
@@ -104,14 +107,35 @@ def test_the_split_scoring_of_many_combinations_ranks_as_scoring_each_one(monkey
         fixed = (np.cumsum(rng.normal(0, 0.05, (num_fixed, 60, 2)), axis=1) + rng.uniform(-1, 1, (num_fixed, 1, 2))
                  if num_fixed else None)
         tables = scoring_tables(per_agent, params, DT, fixed)
-        scores = score_all(tables, params)
-        halves = prefilter._halves(tables)
-        np.testing.assert_allclose(prefilter._score_rows(tables, params, halves, 0, halves.sizes[0]).ravel(),
-                                   scores, rtol=1e-12)
-        monkeypatch.setattr(prefilter, "SMALL", 0)
-        for k, worst in ((1, False), (4, False), (len(scores), False), (3, True)):
-            top = prefilter_top_k(per_agent, params, DT, k=k, worst=worst, tables=tables)
-            order = np.lexsort((np.arange(len(scores)), -scores if worst else scores))[:k]
-            assert [np.ravel_multi_index(c.choice, tables.counts) for c in top] == list(order)
-            assert [c.score for c in top] == list(scores[order])
-        monkeypatch.undo()
+        decimal = dc.replace(tables, base=[rng.choice([0.1, 0.2, 0.3, 0.7, 1.1, 3.3], c) for c in tables.counts])
+        for t, p in ((tables, params), (decimal, dc.replace(params, lambda_proximity=0.0))):
+            scores = score_all(t, p)
+            halves = prefilter._halves(t)
+            np.testing.assert_allclose(prefilter._score_rows(t, p, halves, 0, halves.sizes[0]).ravel(),
+                                       scores, rtol=1e-12)
+            for chunk in (prefilter.CHUNK, 8):  # one block; many, down to a row each
+                monkeypatch.setattr(prefilter, "SMALL", 0)
+                monkeypatch.setattr(prefilter, "CHUNK", chunk)
+                for k, worst in ((1, False), (4, False), (len(scores) + 5, False), (3, True)):
+                    top = prefilter_top_k(per_agent, p, DT, k=k, worst=worst, tables=t)
+                    order = np.lexsort((np.arange(len(scores)), -scores if worst else scores))[:k]
+                    assert [np.ravel_multi_index(c.choice, t.counts) for c in top] == list(order)
+                    assert [c.score for c in top] == list(scores[order])
+                monkeypatch.undo()
+
+
+def test_the_split_scoring_keeps_a_combination_that_only_rounding_puts_past_the_kth(monkeypatch):
+    """Bases 0.1 + 0.2 + 0.3 summed per half (0.1 + (0.2 + 0.3) = 0.6) and in agent order
+    ((0.1 + 0.2) + 0.3 = 0.6000000000000001) rank two combinations the other way round:
+    the exact order must win."""
+    import dataclasses as dc
+
+    import drake_homogame.homotopy.prefilter as prefilter
+
+    per_agent = [[_straight(a, 3.0 * a + y, n_agents=3) for y in range(count)] for a, count in enumerate((2, 1, 2))]
+    params = PrefilterConfig(lambda_proximity=0.0)
+    tables = dc.replace(scoring_tables(per_agent, params, DT),
+                        base=[np.array([0.1, 0.3]), np.array([0.2]), np.array([0.3, 0.1])])
+    monkeypatch.setattr(prefilter, "SMALL", 0)
+    top = prefilter_top_k(per_agent, params, DT, k=2, tables=tables)
+    assert [c.choice for c in top] == [(0, 0, 1), (1, 0, 1)]  # 0.4, then 0.3 + 0.2 + 0.1 = 0.6

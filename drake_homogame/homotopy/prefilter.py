@@ -13,8 +13,11 @@
 * Steps 10-13: the K lowest scores (ties broken by combination index, so equal inputs give
   equal outputs).
 
-All combinations are scored at once with numpy, in chunks, from per-path features and per
-pair-of-paths bit masks: the Cartesian product is never materialized as paths.
+All combinations are scored with numpy, in blocks, from per-path features and per
+pair-of-paths bit masks: the Cartesian product is never materialized as paths. Past ``SMALL``
+combinations the agents are split in two halves and each agent's proximity bits tabulated
+per half (``_halves``), so a combination costs O(N) words; the few within rounding of the
+k-th are then scored again exactly, so the result is that of scoring each one on its own.
 """
 
 from __future__ import annotations
@@ -256,7 +259,7 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
     ``_score_rows``, block by block, keeping those within rounding of the k-th); the kept are
     scored exactly (``_score_chunk``) and the k best taken, ties by combination index."""
     k = params.top_k if k is None else k
-    if any(len(p) == 0 for p in per_agent):
+    if k <= 0 or any(len(p) == 0 for p in per_agent):
         return []
     tables = tables or scoring_tables(per_agent, params, dt, fixed)
     total = int(np.prod(tables.counts))
@@ -275,7 +278,7 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
             if len(sc) > k:
                 kth = sc[np.argpartition(sc, k - 1)[:k]].max()
                 # Keep every combination within rounding of the k-th (ties resolve by index below).
-                part = np.flatnonzero(sc <= kth + 1e-9 * (1.0 + abs(kth)))
+                part = np.flatnonzero(sc <= kth + (1e-9 * (1.0 + abs(kth)) if np.isfinite(kth) else 0.0))
                 idx, sc = idx[part], sc[part]
             keep_idx, keep_score = idx, sc
     exact = sign * np.concatenate([_score_chunk(tables, params, keep_idx[s:s + CHUNK])[0]
