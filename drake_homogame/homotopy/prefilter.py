@@ -194,6 +194,8 @@ class _Halves:
 
 
 def _halves(tables: ScoringTables) -> _Halves:
+    """The ``_Halves`` of ``tables``: split where the two halves' products of path counts are
+    closest, so each table holds about sqrt(total) rows."""
     counts = [int(c) for c in tables.counts]
     N, W = len(counts), _words(tables)
     products = np.cumprod([1] + counts, dtype=np.int64)
