@@ -167,11 +167,15 @@ def _score_chunk(tables: ScoringTables, params: PrefilterConfig, flat: np.ndarra
     return base + params.lambda_proximity * prox, prox
 
 
+def _exact_scores(tables: ScoringTables, params: PrefilterConfig, flat: np.ndarray) -> np.ndarray:
+    """Scores of the combinations ``flat`` (flat indices), each on its own, CHUNK at a time."""
+    return np.concatenate([_score_chunk(tables, params, flat[s:s + CHUNK])[0]
+                           for s in range(0, len(flat), CHUNK)]) if len(flat) else np.zeros(0)
+
+
 def score_all(tables: ScoringTables, params: PrefilterConfig) -> np.ndarray:
     """Scores of every combination, in flat (row-major) order; only for small products."""
-    total = int(np.prod(tables.counts))
-    return np.concatenate([_score_chunk(tables, params, np.arange(s, min(s + CHUNK, total)))[0]
-                           for s in range(0, total, CHUNK)]) if total else np.zeros(0)
+    return _exact_scores(tables, params, np.arange(int(np.prod(tables.counts)), dtype=np.int64))
 
 
 def _pair_mask(tables: ScoringTables, a: int, b: int) -> np.ndarray:
@@ -283,8 +287,7 @@ def prefilter_top_k(per_agent: Sequence[Sequence[HomotopyPath]], params: Prefilt
                 part = np.flatnonzero(sc <= kth + (1e-9 * (1.0 + abs(kth)) if np.isfinite(kth) else 0.0))
                 idx, sc = idx[part], sc[part]
             keep_idx, keep_score = idx, sc
-    exact = sign * np.concatenate([_score_chunk(tables, params, keep_idx[s:s + CHUNK])[0]
-                                   for s in range(0, len(keep_idx), CHUNK)])
+    exact = sign * _exact_scores(tables, params, keep_idx)
     order = np.lexsort((keep_idx, exact))[:k]
     choices = np.transpose(np.unravel_index(keep_idx[order], tables.counts))
     return _candidates(per_agent, tables, params, [tuple(int(c) for c in row) for row in choices])
