@@ -103,12 +103,14 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
             s = game.ocp.solve(*task)
             assert p.success == s.success and p.cost == pytest.approx(s.cost, rel=1e-9)
             np.testing.assert_allclose(p.states, s.states, atol=1e-9)
-        # A skip rule is applied in index order, as one after the other, with a worker or not:
-        # here "skip a task when the one before it was solved".
+        # A bound rule is applied in index order, as one after the other, with a worker or
+        # not: "skip a task whose bound is no better than an earlier result" (tasks 1 and 3
+        # can never win, 0 and 2 always).
         four = [tasks[0], tasks[1], tasks[0], tasks[1]]
-        after_solved = lambda k, earlier: k > 0 and earlier[k - 1] is not None  # noqa: E731
+        bound = [-np.inf, np.inf, -np.inf, np.inf]
+        by_bound = lambda k, earlier: any(r is not None and r.cost <= bound[k] for r in earlier)  # noqa: E731
         for solver in (game.solver, CandidateSolver(game.ocp, game.solver.ocp_args, 0)):
-            kept = solver.solve_in_order(four, skip=after_solved)
+            kept = solver.solve_in_order(four, skip=by_bound)
             assert [r is None for r in kept] == [False, True, False, True]
             assert kept[2].cost == pytest.approx(parallel[0].cost, rel=1e-9)
         # The planner's agents spread over the same workers: the same paths.
@@ -118,6 +120,16 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
         assert game.solver.live_workers == 1
         assert [[(p.codes, p.points.tolist()) for p in agent] for agent in par] == \
             [[(p.codes, p.points.tolist()) for p in agent] for agent in seq]
+        # A worker still solving a task no longer needed gets no new one until its answer
+        # has come; that answer is dropped, not taken for the next task's.
+        conn = game.solver._conns[0]
+        conn.send(("solve", None, [tasks[1]]))
+        game.solver._stale[conn] = 1
+        if not game.solver._free_workers():  # still solving it
+            assert conn.poll(30)
+        assert game.solver._free_workers() == [conn] and not game.solver._stale[conn]
+        again = game.solver.solve_in_order(tasks)
+        assert [a.cost for a in again] == pytest.approx([p.cost for p in parallel], rel=1e-9)
         # A worker that dies is dropped with a warning; its candidates are solved here.
         game.solver._procs[0].kill()
         game.solver._procs[0].join()

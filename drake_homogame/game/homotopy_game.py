@@ -111,7 +111,7 @@ def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
 
 def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
                     obstacles=None, retry: bool = True, patient: bool = False, absent=None):
-    """One candidate from start to end, a lane's unit of work: its references, the warm start
+    """One candidate from start to end, a worker's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
     references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
     references when the warm-started solve fails, as the baseline game does

@@ -3,14 +3,18 @@ Pi_top are independent problems).
 
 Threads don't help here: neither SNOPT nor PIQP releases the GIL (two solves in two threads
 took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` processes
-(spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once, and
-deals the candidates out in lanes: candidate k to lane k mod (1 + workers), lane 0 the
-calling process; each worker gets its lane in one message and solves it through, so no lane
-waits for another between candidates (the batches of 1 + workers used before waited for the
-slowest solve of each). A ``skip(k, earlier)`` rule is applied in index order over the
-results, as if solved one after the other: a candidate is not solved when its rule is known
-to hold before it starts (every earlier result in), else solved and then dropped, so which
-results are kept does not depend on the number of workers. The workers start with the
+(spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once.
+
+The candidates go out one at a time, in index order, to whichever of the calling process and
+the workers is free. A ``skip(k, earlier)`` rule is asked before task k goes out, with the
+results known so far (those still being solved are None); for a bound rule (skip when the
+task's bound is no better than the best earlier result, as ``HomotopyGame``'s) what excludes
+a task on part of the earlier results excludes it on all of them. With a rule the first task
+(the game's free candidate, which bounds the rest) is solved here before any goes out; a task
+still being solved once the rule excludes it is not waited for (its answer is dropped when it
+comes, and the worker gets no lane of a map until then); at the end the rule is applied again
+in index order, so the kept results are those of solving one after the other, whatever the
+number of workers. The workers start with the
 solver, which waits until they are ready (spawning and building the OCP takes a few
 seconds: before the first tick, not in it). A worker that dies — or never starts: a script
 that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
@@ -25,6 +29,7 @@ from __future__ import annotations
 import warnings
 from importlib import import_module
 from multiprocessing import get_context
+from multiprocessing.connection import wait
 
 from ..interrupt import ignore_sigint
 from ..threads import pin_blas_threads
@@ -46,7 +51,7 @@ def _serve(conn, ocp_args: tuple) -> None:
             return
         if task[0] == "map":
             conn.send([task[1](*args) for args in task[2]])
-        else:  # ("solve", fn, tasks): a lane
+        else:  # ("solve", fn, tasks)
             conn.send([_solve(ocp, task[1], t) for t in task[2]])
 
 
@@ -67,6 +72,7 @@ class CandidateSolver:
         self.workers = max(0, int(workers))
         self._conns: list = []
         self._procs: list = []
+        self._stale: dict = {}  # connection: answers still to come for tasks no longer needed
         if self.workers:
             self._start()
 
@@ -89,16 +95,32 @@ class CandidateSolver:
     def live_workers(self) -> int:
         return len(self._conns)
 
-    def _deal(self, kind: str, fn, items: list):
-        """Send worker w (1, 2, ...) its lane ``items[w::lanes]``; returns ``lanes`` and the
-        (w, connection) pairs sent. A lane not sent (no such worker, or it died) is this
-        process's to do."""
-        lanes = len(self._conns) + 1
+    def _free_workers(self) -> list:
+        """The workers not still solving an abandoned task (answers that have come are read)."""
+        free = []
+        for conn in list(self._conns):
+            try:
+                while self._stale.get(conn, 0) and conn.poll(0):
+                    conn.recv()
+                    self._stale[conn] -= 1
+            except (OSError, EOFError):
+                self._drop(conn)
+                continue
+            if not self._stale.get(conn, 0):
+                free.append(conn)
+        return free
+
+    def _deal(self, fn, items: list):
+        """Send free worker w (1, 2, ...) its lane ``items[w::lanes]`` of a map; returns
+        ``lanes`` and the (w, connection) pairs sent. A lane not sent (no such worker, or it
+        died) is this process's to do; a worker still busy gets none."""
+        free = self._free_workers()
+        lanes = len(free) + 1
         sent = []
-        for w, conn in enumerate(list(self._conns), start=1):
+        for w, conn in enumerate(free, start=1):
             if w < len(items):
                 try:
-                    conn.send((kind, fn, items[w::lanes]))
+                    conn.send(("map", fn, items[w::lanes]))
                     sent.append((w, conn))
                 except (OSError, EOFError):
                     self._drop(conn)
@@ -116,38 +138,72 @@ class CandidateSolver:
 
     def solve_in_order(self, tasks: list, fn=None, skip=None) -> list:
         """``[ocp.solve(*t) for t in tasks]`` (or ``fn(ocp, *t)``, ``fn`` a module-level
-        function), over the lanes; None for a task k with ``skip(k, results[:k])`` true,
-        decided in index order as if the tasks were solved one after the other."""
-        lanes, sent = self._deal("solve", fn, tasks)
-        results: list = [None] * len(tasks)
-        pending = {k for w, _ in sent for k in range(w, len(tasks), lanes)}
-        decided = 0  # results[:decided] are in and the skip rule applied to them
+        function), over this process and the workers; None for a task k with ``skip(k,
+        results[:k])`` true, decided in index order as if the tasks were solved one after the
+        other (``skip`` a bound rule: see the module docstring)."""
+        n = len(tasks)
+        results: list = [None] * n
+        busy: dict = {}  # connection: the task its worker is solving
+        idle = self._free_workers()  # one still solving an abandoned task gets none
+        upcoming = iter(range(n))
 
-        def decide():
-            nonlocal decided
-            while decided < len(tasks) and decided not in pending and results[decided] is not None:
-                if skip is not None and skip(decided, results[:decided]):
-                    results[decided] = None
-                decided += 1
+        def take():
+            """The next task the rule cannot exclude yet (None: all handed out)."""
+            for k in upcoming:
+                if skip is None or not skip(k, results[:k]):
+                    return k
+            return None
 
-        for k in range(len(tasks)):
-            if k in pending:
-                continue  # a worker's (or, if the worker dies, solved in _gather)
-            decide()
-            if decided == k and skip is not None and skip(k, results[:k]):
-                decided += 1  # known before it starts: not solved
-                continue
-            results[k] = _solve(self.ocp, fn, tasks[k])
-        self._gather(results, lanes, sent, tasks, lambda t: _solve(self.ocp, fn, t))
-        pending.clear()
-        decide()
+        def receive(conn):
+            k = busy.pop(conn)
+            try:
+                results[k] = conn.recv()[0]
+                idle.append(conn)
+            except (OSError, EOFError):
+                self._drop(conn)
+                results[k] = _solve(self.ocp, fn, tasks[k])
+
+        if skip is not None:  # the first task bounds the rest: solved before any is handed out
+            first = take()
+            if first is not None:
+                results[first] = _solve(self.ocp, fn, tasks[first])
+        while True:
+            mine = take()
+            while idle:
+                k = take()
+                if k is None:
+                    break
+                conn = idle.pop(0)
+                try:
+                    conn.send(("solve", fn, [tasks[k]]))
+                    busy[conn] = k
+                except (OSError, EOFError):
+                    self._drop(conn)
+                    results[k] = _solve(self.ocp, fn, tasks[k])
+            if mine is not None:
+                results[mine] = _solve(self.ocp, fn, tasks[mine])
+            else:
+                if skip is not None:  # the rule now excludes a task still being solved: not waited for
+                    for conn, k in list(busy.items()):
+                        if skip(k, results[:k]):
+                            busy.pop(conn)
+                            self._stale[conn] = self._stale.get(conn, 0) + 1
+                if not busy:
+                    break
+            # the workers done by now; with nothing left to hand out, wait for one
+            for conn in (wait(list(busy)) if mine is None else [c for c in list(busy) if c.poll(0)]):
+                receive(conn)
+        if skip is not None:
+            for k in range(n):
+                if results[k] is not None and skip(k, results[:k]):
+                    results[k] = None
         return results
 
     def map(self, fn, arg_tuples: list) -> list:
         """``[fn(*a) for a in arg_tuples]``, over the same lanes (``fn`` a module-level
         function; the homotopy planner's per-agent Algorithm 1)."""
         arg_tuples = list(arg_tuples)
-        lanes, sent = self._deal("map", fn, arg_tuples)
+        lanes, sent = self._deal(fn, arg_tuples)
         results: list = [None] * len(arg_tuples)
         theirs = {k for w, _ in sent for k in range(w, len(arg_tuples), lanes)}
         for k, a in enumerate(arg_tuples):
@@ -157,6 +213,7 @@ class CandidateSolver:
         return results
 
     def _drop(self, conn) -> None:
+        self._stale.pop(conn, None)
         k = self._conns.index(conn)
         self._conns.pop(k)
         self._procs.pop(k).join(timeout=0.1)
@@ -174,8 +231,8 @@ class CandidateSolver:
             proc.join(timeout=2.0)
             if proc.is_alive():
                 proc.terminate()
-        self._conns, self._procs = [], []
+        self._conns, self._procs, self._stale = [], [], {}
 
     def __getstate__(self):  # a pickled copy gets no processes
         return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0,
-                "_conns": [], "_procs": []}
+                "_conns": [], "_procs": [], "_stale": {}}
