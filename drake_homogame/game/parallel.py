@@ -7,14 +7,14 @@ took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` p
 
 The candidates go out one at a time, in index order, to whichever of the calling process and
 the workers is free. A ``skip(k, earlier)`` rule is asked before task k goes out, with the
-results known so far (those still being solved are None); for a bound rule (skip when the
-task's bound is no better than the best earlier result, as ``HomotopyGame``'s) what excludes
-a task on part of the earlier results excludes it on all of them. With a rule the first task
-(the game's free candidate, which bounds the rest) is solved here before any goes out; a task
-still being solved once the rule excludes it is not waited for (its answer is dropped when it
-comes, and the worker gets no lane of a map until then); at the end the rule is applied again
-in index order, so the kept results are those of solving one after the other, whatever the
-number of workers. The workers start with the
+results known so far (those still being solved are None), so a task it can already exclude is
+not solved. With a rule the first task (the game's free candidate, which bounds the rest) is
+solved here before any goes out; a task still being solved once the rule excludes it is not
+waited for (its answer is dropped when it comes, and the worker gets no lane of a map until
+then). At the end the rule is applied again in index order on the final results, and a task
+excluded only by results it then drops is solved after all (a bound that is not a true one,
+like the arrival bound when a plan cuts a corner), so the kept results are those of solving
+one after the other, whatever the number of workers. The workers start with the
 solver, which waits until they are ready (spawning and building the OCP takes a few
 seconds: before the first tick, not in it). A worker that dies — or never starts: a script
 that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
@@ -140,18 +140,20 @@ class CandidateSolver:
         """``[ocp.solve(*t) for t in tasks]`` (or ``fn(ocp, *t)``, ``fn`` a module-level
         function), over this process and the workers; None for a task k with ``skip(k,
         results[:k])`` true, decided in index order as if the tasks were solved one after the
-        other (``skip`` a bound rule: see the module docstring)."""
+        other (see the module docstring)."""
         n = len(tasks)
         results: list = [None] * n
         busy: dict = {}  # connection: the task its worker is solving
         idle = self._free_workers()  # one still solving an abandoned task gets none
         upcoming = iter(range(n))
+        excluded = set()  # by the rule on the results in at the time
 
         def take():
             """The next task the rule cannot exclude yet (None: all handed out)."""
             for k in upcoming:
                 if skip is None or not skip(k, results[:k]):
                     return k
+                excluded.add(k)
             return None
 
         def receive(conn):
@@ -163,40 +165,47 @@ class CandidateSolver:
                 self._drop(conn)
                 results[k] = _solve(self.ocp, fn, tasks[k])
 
-        if skip is not None:  # the first task bounds the rest: solved before any is handed out
-            first = take()
-            if first is not None:
-                results[first] = _solve(self.ocp, fn, tasks[first])
-        while True:
-            mine = take()
-            while idle:
-                k = take()
-                if k is None:
-                    break
-                conn = idle.pop(0)
-                try:
-                    conn.send(("solve", fn, [tasks[k]]))
-                    busy[conn] = k
-                except (OSError, EOFError):
-                    self._drop(conn)
-                    results[k] = _solve(self.ocp, fn, tasks[k])
-            if mine is not None:
-                results[mine] = _solve(self.ocp, fn, tasks[mine])
-            else:
-                if skip is not None:  # the rule now excludes a task still being solved: not waited for
-                    for conn, k in list(busy.items()):
-                        if skip(k, results[:k]):
+        try:
+            if skip is not None:  # the first task bounds the rest: solved before any goes out
+                first = take()
+                if first is not None:
+                    results[first] = _solve(self.ocp, fn, tasks[first])
+            while True:
+                mine = take()
+                while idle:
+                    k = take()
+                    if k is None:
+                        break
+                    conn = idle.pop(0)
+                    try:
+                        conn.send(("solve", fn, [tasks[k]]))
+                        busy[conn] = k
+                    except (OSError, EOFError):
+                        self._drop(conn)
+                        results[k] = _solve(self.ocp, fn, tasks[k])
+                if mine is not None:
+                    results[mine] = _solve(self.ocp, fn, tasks[mine])
+                else:
+                    for conn, k in list(busy.items()):  # excluded meanwhile: not waited for
+                        if skip is not None and skip(k, results[:k]):
                             busy.pop(conn)
                             self._stale[conn] = self._stale.get(conn, 0) + 1
-                if not busy:
-                    break
-            # the workers done by now; with nothing left to hand out, wait for one
-            for conn in (wait(list(busy)) if mine is None else [c for c in list(busy) if c.poll(0)]):
-                receive(conn)
-        if skip is not None:
+                            excluded.add(k)
+                    if not busy:
+                        break
+                # the workers done by now; with nothing left to hand out, wait for one
+                for conn in (wait(list(busy)) if mine is None else [c for c in list(busy) if c.poll(0)]):
+                    receive(conn)
+        except BaseException:  # (Ctrl-C) the answers still to come are not this call's
+            for conn in busy:
+                self._stale[conn] = self._stale.get(conn, 0) + 1
+            raise
+        if skip is not None:  # in index order, on the final results: as one after the other
             for k in range(n):
-                if results[k] is not None and skip(k, results[:k]):
+                if skip(k, results[:k]):
                     results[k] = None
+                elif k in excluded:  # only by results since dropped: a bound that was not one
+                    results[k] = _solve(self.ocp, fn, tasks[k])
         return results
 
     def map(self, fn, arg_tuples: list) -> list:

@@ -56,7 +56,9 @@ from .signatures import NAMES, segment_angles, swept_angles, winding_codes
 
 DENSE_STATES = 1 << 16  # the class search indexes its states directly up to this many (node, class) pairs
 NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to start or goal
-SMOOTHING_FACTORS = (1.0, 2.0, 4.0, 0.5, 0.25)  # the smoothing S_sp tried, times spline_smoothing, in order
+# the smoothing S_sp tried, times spline_smoothing, in order: after a tight turn / a cut corner
+SMOOTHER_FIRST = (1.0, 2.0, 4.0, 0.5, 0.25)
+LESS_SMOOTH_FIRST = (1.0, 0.5, 0.25, 2.0, 4.0)
 
 
 @dc.dataclass(frozen=True, eq=False)
@@ -413,18 +415,16 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
     A smoothed path is kept only if it clears every disk, keeps the class, and has no turn so
     tight that consecutive points come closer than ``step`` by more than 1 %; otherwise the
     spline is tried smoother (tight turns) and less smooth (cut corners), and in the end the
-    polyline itself is discretized. A fit that cuts into a disk or changes class is followed
-    by less smooth fits only: a smoother one cuts the corners more (of ~6000 paths of
-    ``planning_configuration``, N = 2-12, one would have kept a smoother fit).
+    polyline itself is discretized. Smoother fits first when S_sp's fit turns too tightly, less
+    smooth ones first when it cuts into a disk or changes class (a smoother fit mostly cuts
+    the corners more); the first fit that passes is kept.
     """
     sigma = params.spline_smoothing
     if len(polyline) > 2 and sigma > 0.0:
         fit = _spline_fits(polyline, params, step)
-        ceiling = np.inf  # fits this smooth or smoother are skipped
-        for factor in SMOOTHING_FACTORS:
-            if factor >= ceiling:
-                continue
-            pts = fit(sigma * factor)
+        order = SMOOTHER_FIRST
+        for n in range(len(order)):
+            pts = fit(sigma * order[n])
             if pts is None:
                 break
             if not _spacing_ok(pts, step):  # the cheapest test first (all three must pass)
@@ -434,7 +434,8 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
                 d = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
                 classed = centers if class_centers is None else class_centers
                 if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, classed), codes)):
-                    ceiling = factor
+                    if n == 0:
+                        order = LESS_SMOOTH_FIRST
                     continue
             return pts
     if len(polyline) == 2:

@@ -1,0 +1,71 @@
+"""CandidateSolver's hand-out (game/parallel.py) with a worker served by a thread: the results
+kept are those of solving one after the other, whatever finishes when."""
+
+import threading
+import time
+import types
+from multiprocessing import Pipe
+
+import numpy as np
+
+from drake_homogame.game.parallel import CandidateSolver
+
+
+def _solve(ocp, value, delay):
+    time.sleep(delay)
+    return types.SimpleNamespace(cost=value)
+
+
+def _serve(conn):
+    while True:
+        task = conn.recv()
+        if task is None:
+            return
+        conn.send([task[1](None, *t) for t in task[2]])
+
+
+def _with_a_worker() -> CandidateSolver:
+    solver = CandidateSolver(None, None, 0)
+    parent, child = Pipe()
+    threading.Thread(target=_serve, args=(child,), daemon=True).start()
+    solver._conns = [parent]
+    solver._procs = [types.SimpleNamespace(join=lambda timeout=None: None, is_alive=lambda: False)]
+    return solver
+
+
+def _by_bound(bound):
+    return lambda k, earlier: bound[k] >= min((r.cost for r in earlier if r is not None), default=np.inf)
+
+
+def test_a_worker_keeps_the_sequential_results_even_when_a_bound_is_not_one():
+    # task 2's bound (5) is above its score (1): on part of the results it excludes task 3,
+    # which one after the other is solved (and wins)
+    tasks = [(10, 0.0), (3, 0.3), (1, 0.0), (2.5, 0.0)]
+    skip = _by_bound([-np.inf, 0.0, 5.0, 2.0])
+    solver = _with_a_worker()
+    try:
+        sequential = CandidateSolver(None, None, 0).solve_in_order(tasks, _solve, skip)
+        parallel = solver.solve_in_order(tasks, _solve, skip)
+        assert [r and r.cost for r in parallel] == [r and r.cost for r in sequential] == [10, 3, None, 2.5]
+    finally:
+        solver.close()
+
+
+def test_a_task_excluded_while_a_worker_solves_it_is_not_waited_for_and_its_answer_dropped():
+    # the worker gets task 2 (slow) before task 1 is in; task 1's result then excludes it
+    tasks = [(10, 0.0), (1, 0.0), (5, 2.0)]
+    skip = _by_bound([-np.inf, -np.inf, 3.0])
+    solver = _with_a_worker()
+    conn = solver._conns[0]
+    try:
+        kept = solver.solve_in_order(tasks, _solve, skip)
+        assert [r and r.cost for r in kept] == [10, 1, None]
+        assert solver._stale[conn] == 1            # not waited for
+        assert solver._free_workers() == []        # still busy with it: no new work
+        again = solver.solve_in_order([(7, 0.0), (6, 0.0)], _solve)
+        assert [r.cost for r in again] == [7, 6]   # solved here, not taken from the old answer
+        assert conn.poll(30)
+        assert solver._free_workers() == [conn] and solver._stale[conn] == 0
+        assert [r.cost for r in solver.solve_in_order([(4, 0.0), (3, 0.0)], _solve)] == [4, 3]
+    finally:
+        solver.close()
