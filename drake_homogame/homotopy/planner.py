@@ -91,7 +91,7 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Distance from each segment (..., 2) a -> b to each point c (n, 2): (..., n). Per
-    coordinate (contiguous arrays: the V x V x n edge test of step 8 is most of a graph)."""
+    coordinate (contiguous arrays: the pairs x n edge test of step 8 is most of a graph)."""
     shape = np.broadcast_shapes(a.shape, b.shape)[:-1] + (1,)
     ax, ay = np.broadcast_to(a[..., 0], shape[:-1])[..., None], np.broadcast_to(a[..., 1], shape[:-1])[..., None]
     abx = (b[..., 0] - a[..., 0])[..., None]
