@@ -11,7 +11,10 @@ seeded, so results do not depend on the number of workers or their order.
 from __future__ import annotations
 
 import json
+import os
 import sys
+import threading
+import time
 import traceback
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from multiprocessing import get_context
@@ -152,10 +155,20 @@ def load_results(path: Path) -> dict:
     return done
 
 
-def _sweep_worker() -> None:
-    """A sweep's worker process: one BLAS thread; Ctrl-C is the parent's to handle."""
+def _sweep_worker(parent: int | None = None) -> None:
+    """A sweep's worker process: one BLAS thread; Ctrl-C is the parent's to handle; it ends
+    when the sweep's process ``parent`` is gone (killed, it cannot stop its workers, which
+    would run their jobs on and skew whatever is timed next)."""
     pin_blas_threads()
     ignore_sigint()
+    if parent is not None:
+        threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
+
+
+def _exit_without(parent: int, period: float = 1.0) -> None:
+    while os.getppid() == parent:
+        time.sleep(period)
+    os._exit(1)
 
 
 def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | None = None,
@@ -200,7 +213,7 @@ def execute(jobs: list, results_path: Path, workers: int = 1, scheduler: str | N
                 record(run_job(job))
         else:
             pool = ProcessPoolExecutor(workers, mp_context=get_context("spawn"),
-                                       initializer=_sweep_worker)
+                                       initializer=_sweep_worker, initargs=(os.getpid(),))
             try:
                 futures = [pool.submit(run_job, j) for j in todo]
                 for future in as_completed(futures):

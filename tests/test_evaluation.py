@@ -1,6 +1,7 @@
 """The evaluation suite: tables, CSV and plots; resume; worker-count independence; Dask."""
 
 import json
+import sys
 
 import pytest
 
@@ -170,3 +171,60 @@ def test_bench_planner_times_what_the_planner_system_runs(tmp_path):
     row = json.loads(out.read_text())["rows"][0]
     assert row["agents"] == 3 and row["num_valid"]["mean"] >= 1
     assert 0 < row["planner_ms"]["mean"] <= row["total_ms"]["max"]
+
+
+SWEEP_KILLED = """
+import os, sys, time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
+from drake_homogame.evaluation import _sweep_worker
+if __name__ == "__main__":
+    pool = ProcessPoolExecutor(2, mp_context=get_context("spawn"), initializer=_sweep_worker,
+                               initargs=(os.getpid(),))
+    futures = [pool.submit(time.sleep, 120) for _ in range(2)]
+    time.sleep(0.5)
+    while len(pool._processes) < 2:
+        time.sleep(0.1)
+    print(" ".join(str(p) for p in pool._processes), flush=True)
+    time.sleep(120)
+"""
+
+
+def test_a_killed_sweep_leaves_no_worker_running(tmp_path):
+    """Its workers end with it instead of running their jobs on (and skewing the next timing)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    script = tmp_path / "sweep.py"
+    script.write_text(SWEEP_KILLED)
+    parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True)
+    workers = []
+    try:
+        workers = [int(p) for p in parent.stdout.readline().split()]
+        assert len(workers) == 2
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 20
+        alive = workers
+        while alive and time.monotonic() < deadline:
+            time.sleep(0.2)
+            alive = [w for w in workers if _running(w)]
+        assert alive == []
+    finally:
+        parent.kill()
+        for w in workers:  # (if the test failed)
+            try:
+                os.kill(w, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+def _running(pid: int) -> bool:
+    import os
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().split(")")[-1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
