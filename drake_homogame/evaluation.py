@@ -155,14 +155,13 @@ def load_results(path: Path) -> dict:
     return done
 
 
-def _sweep_worker(parent: int | None = None) -> None:
+def _sweep_worker(parent: int) -> None:
     """A sweep's worker process: one BLAS thread; Ctrl-C is the parent's to handle; it ends
     when the sweep's process ``parent`` is gone (killed, it cannot stop its workers, which
     would run their jobs on and skew whatever is timed next)."""
     pin_blas_threads()
     ignore_sigint()
-    if parent is not None:
-        threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
+    threading.Thread(target=_exit_without, args=(parent,), daemon=True).start()
 
 
 def _exit_without(parent: int, period: float = 1.0) -> None:
