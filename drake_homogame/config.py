@@ -223,6 +223,15 @@ class HomotopyConfig:
     4 s horizon is myopic there: turning round costs more effort (w_omega) than the few
     tracking steps it wins, so staying 0.2 m short is its optimum (and at v = 0 turning
     does not move the robot, so the gradient does not even ask for it).
+
+    ``roundabout`` (ours, with ``game.fallback: nh-orca``): when the deadlock watch has kept
+    the free candidate out, no class is feasible and the free plan keeps the jammed players
+    standing, the jam becomes a roundabout round its centre for up to ``roundabout_time``
+    seconds (``HomotopyGame._roundabout_tick``): the jammed players circulate
+    counter-clockwise under NH-ORCA's steps, each until it reaches its goal's bearing. Without
+    it the jam gets single NH-ORCA steps between the game's ticks, which a ring of six or
+    more robots round a seventh never leaves (the game's plan from there stands: the unicycle
+    linearized at v = 0 sees no way round).
     """
 
     beta_o: float = 1.0
@@ -236,6 +245,8 @@ class HomotopyConfig:
     stall_time: float = 2.0
     retry_failed: bool = True
     goal_turn: bool = True
+    roundabout: bool = True
+    roundabout_time: float = 20.0
 
 
 @dc.dataclass
@@ -618,6 +629,7 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     for field in ("beta_o", "r_o", "epsilon"):
         _require_positive(getattr(hom, field), f"homotopy.{field}")
     _require_positive(hom.stall_time, "homotopy.stall_time")
+    _require_positive(hom.roundabout_time, "homotopy.roundabout_time")
     for field in ("lambda_pen", "lambda_time", "lambda_enter"):
         if getattr(hom, field) < 0:
             raise ScenarioError(f"homotopy.{field}: must be non-negative, got {getattr(hom, field)}")

@@ -141,7 +141,7 @@ def compute_metrics(result) -> dict:
     metrics.update(walker_contacts(times, states, driven, sim.robot_radius))
     metrics["safety_stops"] = dict(zip(("proximity", "predicted"),
                                        (int(v) for v in getattr(result, "safety_stops", (0, 0)))))
-    for field in ("class_switches", "goal_turns"):  # cumulative: the last tick's count
+    for field in ("class_switches", "goal_turns", "roundabout_ticks"):  # cumulative: the last tick's count
         if field in diag and len(diag[field]):
             metrics[field] = int(diag[field][-1])
     return metrics
@@ -170,4 +170,6 @@ def format_metrics_table(metrics: dict) -> str:
         lines.append(f"class switches: {metrics['class_switches']}")
     if metrics.get("goal_turns"):
         lines.append(f"goal turns (ticks a robot turned in place toward its goal): {metrics['goal_turns']}")
+    if metrics.get("roundabout_ticks"):
+        lines.append(f"roundabout (ticks a jam circulated under NH-ORCA's steps): {metrics['roundabout_ticks']}")
     return "\n".join(lines)

@@ -383,3 +383,50 @@ def test_the_deadlock_watch_waits_longer_for_a_robot_whose_plan_drives_on(crossi
     m.update(states=standing, stalled_for=np.full(3, crossing.homotopy.stall_time - dt))
     watch = game._watch(x, m)
     assert watch["free_blocked"][0] == crossing.homotopy.stall_time  # caught: the free candidate is out
+
+
+def _ring(n: int, radius: float, time_limit: float) -> str:
+    """n robots on a ring, facing its centre, each bound for the opposite side."""
+    lines = ["agents:"]
+    for k in range(n):
+        a = 2 * np.pi * k / n + 0.05 * k
+        lines.append(f"  - {{name: R{k + 1}, start: [{radius * np.cos(a):.3f}, {radius * np.sin(a):.3f}, "
+                     f"{a + np.pi:.3f}], goal: [{-radius * np.cos(a):.3f}, {-radius * np.sin(a):.3f}]}}")
+    return "\n".join(lines) + f"\nsimulation: {{time_limit: {time_limit}}}\n"
+
+
+def test_a_jam_circulates_the_players_whose_goals_lie_across_it():
+    """The roundabout's players: those the jammed free plan keeps standing, farther than
+    ROUNDABOUT_HUB from the jam's centre, whose way to the goal leads through it; the lane
+    is wide enough for their separations."""
+    from drake_homogame.config import load_scenario_text
+
+    scenario = load_scenario_text(_ring(7, 2.4, 30.0))
+    game = HomotopyGame(scenario)
+    x = np.array([a.start for a in scenario.agents])
+    x[:6, :2] *= 0.9 / 2.4  # six jammed round the seventh, in the middle
+    x[6, :2] = [0.05, 0.0]
+    T = scenario.control.horizon
+    standing = np.repeat(x[:, None, :], T + 1, axis=1)
+    started = game._start_roundabout(x, standing)
+    np.testing.assert_array_equal(started["roundabout_on"], [1, 1, 1, 1, 1, 1, 0])  # the hub waits
+    assert started["roundabout_lane"][0] >= 6 * (game.separation + 0.1) / (2 * np.pi) - 1e-9
+    moving = standing.copy()
+    moving[:, :, 0] += np.linspace(0.0, 2.0, T + 1)  # a plan that drives is no jam
+    assert game._start_roundabout(x, moving) is None
+    x[0, :2] = 0.5 * x[0, :2] + 0.5 * game.goals[0]  # across already: its way leads outward
+    assert not game._across(x, started["roundabout_centre"])[0]
+
+
+def test_a_ring_jam_turns_into_a_roundabout_and_every_robot_arrives():
+    """Seven robots on a ring, each bound for the opposite side: they meet in the middle and
+    stand, no class is feasible and the free plan stands. homotopy.roundabout circulates
+    them counter-clockwise round the jam until each one's way leads outward: all arrive,
+    none collides. (Without it two of the seven are still short of their goals at 30 s,
+    and the other five take 21-27 s.)"""
+    from drake_homogame.config import load_scenario_text
+
+    metrics = compute_metrics(simulate(load_scenario_text(_ring(7, 2.4, 30.0))))
+    assert metrics["collisions"] == 0
+    assert all(a["reached"] for a in metrics["agents"])
+    assert metrics["roundabout_ticks"] > 0

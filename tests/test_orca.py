@@ -101,3 +101,20 @@ def test_default_scenario_with_nh_orca_from_the_cli(tmp_path):
     for key in ("solver_failures", "sim_time", "mean_inter_agent_distance", "agents", "step_time_ms"):
         assert key in m
     assert {"orca", "total"} <= set(m["step_time_ms"])
+
+
+def test_roundabout_velocities_circulate_counter_clockwise_toward_the_lane():
+    """A circulating agent keeps the centre on its left at the given speed, steered toward
+    the lane's radius; the others keep their preferred velocities."""
+    from drake_homogame.orca.nh_orca import roundabout_velocities
+
+    positions = np.array([[2.0, 0.0], [0.0, 1.0], [0.0, -3.0], [5.0, 5.0]])
+    preferred = np.array([[9.0, 9.0], [9.0, 9.0], [9.0, 9.0], [-0.3, 0.1]])
+    v = roundabout_velocities(positions, np.zeros(2), np.array([True, True, True, False]), 0.5, 2.0, preferred)
+    np.testing.assert_allclose(v[0], [0.0, 0.5], atol=1e-12)  # on the lane: the tangent, counter-clockwise
+    np.testing.assert_allclose(np.hypot(v[:3, 0], v[:3, 1]), 0.5)
+    cross = positions[:3, 0] * v[:3, 1] - positions[:3, 1] * v[:3, 0]
+    assert np.all(cross > 0)  # counter-clockwise round the centre
+    radial = np.einsum("ij,ij->i", positions[:3], v[:3])
+    assert radial[1] > 0 and radial[2] < 0  # inside the lane: outward; outside: inward
+    np.testing.assert_array_equal(v[3], preferred[3])

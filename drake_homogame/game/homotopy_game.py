@@ -132,13 +132,16 @@ STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free cand
 JAM_SPEED = 0.1  # m/s: a free plan whose players short of their goals average less is a jam
 WAIT_PATIENCE = 2.0  # the deadlock watch waits this many times longer for a robot whose plan drives on
 ALIGNED = np.radians(15.0)  # homotopy.goal_turn: facing the goal within this, the game drives
+ROUNDABOUT_HUB = 0.3  # m: a jammed player this close to the jam's centre waits instead of circulating
+ROUNDABOUT_EXIT = 0.3  # rad: a circulating player this short of its goal's bearing leaves for its goal
+ROUNDABOUT_MAX_SWEEP = 1.5 * np.pi  # rad: a player whose goal is further round goes straight for it
 
 
 class HomotopyGame:
     """Solves the potential game for each candidate of Pi_top and keeps the cheapest."""
 
     needs_plan = True
-    cumulative_fields = ("failures", "class_switches", "goal_turns")
+    cumulative_fields = ("failures", "class_switches", "goal_turns", "roundabout_ticks")
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
@@ -173,6 +176,9 @@ class HomotopyGame:
             # it was applied as a candidate at the last tick
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
             "free_applied": (1,), "goal_turn_for": (P,),
+            # homotopy.roundabout: its centre, the players still circulating, how long it has run
+            "roundabout_centre": (2,), "roundabout_lane": (1,), "roundabout_on": (P,),
+            "roundabout_time": (1,),
             "cache_age": (1,), "cache_valid": (S,), "cache_class": (S, P, C),
             "cache_states": (S, P, T + 1, 3), "cache_commands": (S, P, T, 2),
             "cache_failed": (S,),
@@ -188,7 +194,7 @@ class HomotopyGame:
                                   for i in roles.players for j in range(N) if j != i)
         self.diagnostic_fields = (
             "planner_ms", "prefilter_ms", "game_ms", "total_ms", "status", "solved", "failures",
-            "class_switches", "goal_turns", "selected", "feasible", "num_valid",
+            "class_switches", "goal_turns", "roundabout_ticks", "selected", "feasible", "num_valid",
             *[f"cost_{k}" for k in range(S)], *[f"penalty_{k}" for k in range(S)],
             *[f"status_{k}" for k in range(S)], *self.class_fields)
 
@@ -333,12 +339,92 @@ class HomotopyGame:
         moved = np.hypot(*(states[away, -1, :2] - x[away, :2]).T)
         return float(moved.mean()) < JAM_SPEED * self.horizon * self.scenario.control.dt
 
+    def _sweep_to_goals(self, x: np.ndarray, centre: np.ndarray) -> np.ndarray:
+        """(P,) the angle [0, 2 pi) each player (states ``x``) still has to go counter-clockwise
+        round ``centre`` to its goal's bearing."""
+        rel, goal = x[:, :2] - centre, self.goals - centre
+        return (np.arctan2(goal[:, 1], goal[:, 0]) - np.arctan2(rel[:, 1], rel[:, 0])) % (2 * np.pi)
+
+    def _across(self, x: np.ndarray, centre: np.ndarray) -> np.ndarray:
+        """(P,) the players (states ``x``) whose way to the goal leads inward, through the jam
+        round ``centre``, and whose goal's bearing is more than ROUNDABOUT_EXIT and at most
+        ROUNDABOUT_MAX_SWEEP round it counter-clockwise: those that circulate. The others
+        leave it, for their goals."""
+        inward = np.einsum("ij,ij->i", self.goals - x[:, :2], x[:, :2] - centre) < 0
+        sweep = self._sweep_to_goals(x, centre)
+        return inward & (sweep > ROUNDABOUT_EXIT) & (sweep <= ROUNDABOUT_MAX_SWEEP)
+
+    def _start_roundabout(self, x: np.ndarray, jam: np.ndarray):
+        """``homotopy.roundabout``: the memory of a roundabout round the jam the watch caught,
+        whose free plan ``jam`` (P, T+1, 3) keeps players short of their goals standing: its
+        centre is their mean position; each of them farther than ROUNDABOUT_HUB from it whose
+        goal lies across it (``_across``) circulates, on a lane of their mean radius, or wider
+        if their separations (beta_o r_o + 0.1 m each) need it. None if fewer than two would."""
+        dt = self.scenario.control.dt
+        stands = self._short_of_goals(x) & (np.hypot(*(jam[:, -1, :2] - x[:, :2]).T)
+                                             < JAM_SPEED * self.horizon * dt)
+        if np.count_nonzero(stands) < 2:
+            return None
+        centre = x[stands, :2].mean(axis=0)
+        circulates = stands & (np.hypot(*(x[:, :2] - centre).T) >= ROUNDABOUT_HUB) & self._across(x, centre)
+        if np.count_nonzero(circulates) < 2:
+            return None
+        radius = np.hypot(*(x[circulates, :2] - centre).T)
+        lane = max(float(radius.mean()), np.count_nonzero(circulates) * (self.separation + 0.1) / (2 * np.pi))
+        return {"roundabout_centre": centre, "roundabout_lane": [lane],
+                "roundabout_on": circulates.astype(float), "roundabout_time": [0.0]}
+
+    def _roundabout_tick(self, x_all: np.ndarray, m: dict, velocities, plan):
+        """One tick of the roundabout in ``m`` (``_start_roundabout``): every agent takes
+        NH-ORCA's step, the circulating players counter-clockwise round the centre
+        (``roundabout_velocities``) on its lane at v_ref, each until the way to its goal leads
+        outward (``_across``); the others toward their goals. A topological convention: with
+        every player passing every other on the right, a jam of robots that all want through
+        its middle turns into a circulation. None once nobody circulates, or after
+        ``homotopy.roundabout_time``: the game drives again, its deadlock watch reset."""
+        from ..orca.nh_orca import roundabout_velocities
+
+        s, P = self.scenario, self.num_players
+        x = x_all[self.roles.players]
+        centre = m["roundabout_centre"]
+        circulating = (m["roundabout_on"] > 0.5) & self._across(x, centre) & self._short_of_goals(x)
+        elapsed = float(m["roundabout_time"][0]) + s.control.dt
+        if not circulating.any() or elapsed > s.homotopy.roundabout_time + 1e-9:
+            return None
+        around = np.zeros(self.num_agents, bool)
+        around[self.roles.players] = circulating
+        lane = float(m["roundabout_lane"][0])
+        commands = escape_commands(
+            s, x_all, velocities, self.roles.players,
+            lambda preferred: roundabout_velocities(x_all[:, :2], centre, around, s.control.v_ref, lane, preferred))
+        commands = np.where(self._driven[:, None], commands, brake_command(P, s.limits))  # as fallback_tick
+        S = self.slots
+        memory = self._packer.pack(**dict(
+            m, **PlanMemory.empty(P, self.horizon).as_arrays(), has_previous=[0.0],
+            last_positions=x[:, :2].copy(), stalled_for=np.zeros(P), free_blocked=[0.0],
+            watch_valid=[1.0], free_applied=[0.0], cache_age=[m["cache_age"][0] + 1],
+            roundabout_on=circulating.astype(float), roundabout_time=[elapsed]))
+        diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
+                "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0, "game_ms": 0.0,
+                "num_valid": float(plan.num_valid if plan else 0), "feasible": 0.0,
+                **{f"cost_{k}": np.inf for k in range(S)}, **{f"penalty_{k}": 0.0 for k in range(S)},
+                **{f"status_{k}": float(SKIPPED) for k in range(S)},
+                "status": 0.0, "solved": 0.0, "failures": 1.0, "class_switches": 0.0, "selected": -1.0,
+                "goal_turns": 0.0, "roundabout_ticks": 1.0, **dict.fromkeys(self.class_fields, np.nan)}
+        return self.roles.full_command(commands), memory, diag
+
     def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None):
         s = self.scenario
         K, S = self.K, self.slots
         obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
         x = x_all[self.roles.players]
         m = self._packer.unpack(memory)
+        if np.any(m["roundabout_on"] > 0.5):
+            going = self._roundabout_tick(x_all, m, velocities, plan)
+            if going is not None:
+                return going
+            m = dict(m, roundabout_on=np.zeros(len(x)), stalled_for=np.zeros(len(x)),
+                     free_blocked=[0.0], free_applied=[0.0])
         previous = PlanMemory.from_arrays(m)
         previous_class = m["previous_class"] if m["has_previous"][0] > 0.5 else None
         candidates = list(plan.top)[:K] if plan is not None else []
@@ -422,6 +508,7 @@ class HomotopyGame:
 
         escapes = s.game.fallback == "nh-orca"
         watching = self.free and K not in order  # the deadlock watch keeps the free candidate out
+        jam = None  # the free plan that keeps the jam the watch caught standing (game.fallback nh-orca)
         if watching and none_succeeded():
             # but no class is feasible: the baseline's own tick (with its retry) rather than a
             # fallback, unless (game.fallback nh-orca) its plan is the jam itself: then
@@ -430,7 +517,8 @@ class HomotopyGame:
             order.append(K)
             tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None))
             free = solve_candidate(self.ocp, *tasks[-1])
-            results.append(None if escapes and free.success and self._jammed(free.states, x) else free)
+            jam = free.states if escapes and free.success and self._jammed(free.states, x) else None
+            results.append(None if jam is not None else free)
         if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
             # every candidate failed: those warm-started are solved again from their references,
             # patiently (SQP-RTI: more steps), before the tick falls back, as the baseline does
@@ -463,6 +551,11 @@ class HomotopyGame:
                 **{f"status_{k}": float(statuses[k]) for k in range(S)}}
 
         if feasible == 0:
+            started = (self._start_roundabout(x, jam)
+                       if s.homotopy.roundabout and watching and jam is not None else None)
+            going = self._roundabout_tick(x_all, dict(m, **started), velocities, plan) if started else None
+            if going is not None:
+                return going
             tick = fallback_tick(previous, s.limits, None, x, s.control.dt, self.separation,
                                  s.game.replay_tolerance, self._driven, obstacles,
                                  escape_commands(s, x_all, velocities, self.roles.players),
@@ -474,7 +567,7 @@ class HomotopyGame:
             else:
                 m_new["cache_age"] = [cache_age + 1]
             diag.update(status=float(statuses[order[0]]) if order else 0.0, solved=0.0,
-                        failures=1.0, class_switches=0.0, selected=-1.0, goal_turns=0.0,
+                        failures=1.0, class_switches=0.0, selected=-1.0, goal_turns=0.0, roundabout_ticks=0.0,
                         **dict.fromkeys(self.class_fields, np.nan))
             return self.roles.full_command(tick.command), self._packer.pack(**m_new), diag
 
@@ -493,6 +586,7 @@ class HomotopyGame:
             **self._cache(classes, solutions, iterates))
         diag.update(status=float(statuses[best]), solved=1.0, failures=0.0,
                     class_switches=float(switches), selected=float(best), goal_turns=float(turning.sum()),
+                    roundabout_ticks=0.0,
                     **dict(zip(self.class_fields, np.where(selected == ABSENT, np.nan,
                                                            selected).reshape(-1).astype(float))))
         return self.roles.full_command(command), memory, diag

@@ -142,12 +142,13 @@ def replay_is_safe(x_init: np.ndarray, commands: np.ndarray, dt: float, separati
 
 
 def escape_commands(scenario, x_all: np.ndarray, velocities: Optional[np.ndarray],
-                    players: Sequence[int]) -> Optional[np.ndarray]:
+                    players: Sequence[int], preferred=None) -> Optional[np.ndarray]:
     """``game.fallback: nh-orca``: the players' NH-ORCA commands (P, 2) from the joint state,
     every agent at its estimated velocity (``velocities`` (N, 2), the AgentPredictor's), for
     a tick with no solution and no safe plan to replay: braking there leaves robots that
     jammed standing for good (e.g. round a person standing in the crossing), NH-ORCA's local
-    step gets them moving apart. None with ``fallback: brake``."""
+    step gets them moving apart. None with ``fallback: brake``. ``preferred``: see
+    ``nh_orca_commands`` (the homotopy game's roundabout)."""
     if scenario.game.fallback != "nh-orca":
         return None
     from ..orca.nh_orca import nh_orca_commands
@@ -156,7 +157,7 @@ def escape_commands(scenario, x_all: np.ndarray, velocities: Optional[np.ndarray
     goals = np.array([a.goal for a in scenario.agents], dtype=float)
     rng = np.random.default_rng(scenario.orca.seed)
     _, commands, _ = nh_orca_commands(np.asarray(x_all, float), v, goals, scenario.orca, scenario.limits,
-                                      scenario.control.dt, rng)
+                                      scenario.control.dt, rng, preferred)
     return commands[list(players)]
 
 

@@ -146,15 +146,34 @@ def preferred_velocities(positions: np.ndarray, goals: np.ndarray, v_max: float,
     return pref + mag[:, None] * np.column_stack([np.cos(angle), np.sin(angle)])
 
 
+def roundabout_velocities(positions: np.ndarray, centre: np.ndarray, circulating: np.ndarray,
+                          speed: float, lane: float, preferred: np.ndarray) -> np.ndarray:
+    """Preferred velocities (N, 2) round a roundabout at ``centre``: a circulating agent
+    moves counter-clockwise (keeping the centre on its left, everyone passing everyone on
+    the right) at ``speed``, steered toward the circle of radius ``lane``; the others keep
+    ``preferred`` (N, 2)."""
+    rel = positions - centre
+    r = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-9)
+    radial = rel / r[:, None]
+    tangent = np.column_stack([-radial[:, 1], radial[:, 0]])
+    direction = tangent + np.clip(lane - r, -1.0, 1.0)[:, None] * radial
+    direction /= np.hypot(direction[:, 0], direction[:, 1])[:, None]
+    return np.where(np.asarray(circulating, bool)[:, None], speed * direction, preferred)
+
+
 def nh_orca_commands(states: np.ndarray, velocities: np.ndarray, goals: np.ndarray,
-                     config: OrcaConfig, limits: LimitsConfig, dt: float, rng):
+                     config: OrcaConfig, limits: LimitsConfig, dt: float, rng, preferred=None):
     """One NH-ORCA step for every agent: holonomic velocities (N, 2), commands (N, 2) and
-    the number of agents whose ORCA half-planes were infeasible."""
+    the number of agents whose ORCA half-planes were infeasible. ``preferred``: a function
+    of the goal-directed preferred velocities (N, 2) giving the ones to use
+    (``roundabout_velocities``); default those."""
     polygon = allowed_polygon(config, limits, dt)
     positions = states[:, :2]
     N = len(states)
     pref = preferred_velocities(positions, goals, limits.v_max, config.slow_radius,
                                 config.perturbation, rng)
+    if preferred is not None:
+        pref = preferred(pref)
     radii = np.full(N, config.radius + config.tracking_error)
     holonomic = np.zeros((N, 2))
     commands = np.zeros((N, 2))
