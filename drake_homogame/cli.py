@@ -429,6 +429,11 @@ def cmd_bench_planner(args) -> int:
     return 0
 
 
+def _variants_of(variants, controllers):
+    """The sweep's variants (label, controller, overrides) that ``controllers`` run."""
+    return tuple(v for v in variants if v[1] in controllers)
+
+
 def cmd_benchmark(args) -> int:
     from . import evaluation
 
@@ -465,13 +470,15 @@ def cmd_benchmark(args) -> int:
         if len(counts) != len(args.agents):
             raise ScenarioError(f"--trials: one count for every N, or one for all; got {args.trials_all} "
                                 f"for --agents {args.agents}")
-        r = evaluation.run_congestion(dict(zip(args.agents, counts)), out, time_limit=args.time_limit, **common)
+        r = evaluation.run_congestion(dict(zip(args.agents, counts)), out, time_limit=args.time_limit,
+                                      variants=_variants_of(evaluation.CONGESTION_VARIANTS, args.controllers),
+                                      **common)
     elif args.which == "ablations":
         r = evaluation.run_ablations(args.trials, args.agents[0], out, first_seed=args.first_seed,
                                      time_limit=args.time_limit, **common)
     elif args.which == "walkers":
-        r = evaluation.run_walkers(args.trials, out, first_seed=args.first_seed,
-                                   time_limit=args.time_limit, **common)
+        r = evaluation.run_walkers(args.trials, out, first_seed=args.first_seed, time_limit=args.time_limit,
+                                   variants=_variants_of(evaluation.WALKER_VARIANTS, args.controllers), **common)
     else:
         r = evaluation.run_prefilter_rank(args.trials, args.agents, out, **common)
     print(r["markdown"])
@@ -589,7 +596,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="runs (seeds) per agent count; congestion: one count for every N, e.g. 100 50 50 50")
     bm.add_argument("--agents", type=int, nargs="+", default=None,
                     help="agent counts (table1 uses the first; default 3, or 3 4 5 6 for timing)")
-    bm.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS))
+    bm.add_argument("--controllers", nargs="+", choices=CONTROLLERS, default=list(CONTROLLERS),
+                    help="the controllers to run (congestion, walkers: the variants they run, e.g. homotopy "
+                         "keeps ours and the paper's)")
     bm.add_argument("--out", help="output folder (default: out/benchmark_<which>)")
     bm.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                     help="local worker processes (default: all cores)")

@@ -150,6 +150,13 @@ def test_congestion_writes_table1_per_n_paired_with_the_baseline_and_the_curve(t
                  "--out", str(tmp_path)]) == 2   # a count for each N, or one for all
 
 
+def test_congestion_runs_only_the_variants_of_the_controllers_asked_for(tmp_path):
+    assert main(["benchmark", "congestion", "--agents", "3", "--trials", "1", "--workers", "1",
+                 "--time-limit", "1", "--controllers", "baseline", "nh-orca", "--out", str(tmp_path)]) == 0
+    jobs = [json.loads(line)["job"] for line in (tmp_path / "results.jsonl").read_text().splitlines()]
+    assert sorted(j["variant"] for j in jobs) == ["baseline", "nh-orca"]
+
+
 def test_ablations_pair_every_variant_with_the_baseline(tmp_path):
     from drake_homogame.evaluation import ABLATION_VARIANTS
 
