@@ -228,7 +228,8 @@ class HomotopyConfig:
     the free candidate out, no class is feasible and the free plan keeps the jammed players
     standing, the jam becomes a roundabout round its centre for up to ``roundabout_time``
     seconds (``HomotopyGame._roundabout_tick``): the jammed players circulate
-    counter-clockwise under NH-ORCA's steps, each until it reaches its goal's bearing. Without
+    counter-clockwise under NH-ORCA's steps, each until the way to its goal leads outward
+    (``HomotopyGame._across``). Without
     it the jam gets single NH-ORCA steps between the game's ticks, which a ring of six or
     more robots round a seventh never leaves (the game's plan from there stands: the unicycle
     linearized at v = 0 sees no way round).

@@ -409,13 +409,28 @@ def test_a_jam_circulates_the_players_whose_goals_lie_across_it():
     T = scenario.control.horizon
     standing = np.repeat(x[:, None, :], T + 1, axis=1)
     started = game._start_roundabout(x, standing)
-    np.testing.assert_array_equal(started["roundabout_on"], [1, 1, 1, 1, 1, 1, 0])  # the hub waits
-    assert started["roundabout_lane"][0] >= 6 * (game.separation + 0.1) / (2 * np.pi) - 1e-9
+    np.testing.assert_array_equal(started["roundabout_on"], [1, 1, 1, 1, 1, 1, 0])  # not the one in the middle
+    lane = started["roundabout_lane"][0]
+    assert 2 * lane * np.sin(np.pi / 6) >= game.separation  # six on the lane are far enough apart
+    game._driven[2] = False  # a scripted player does not circulate
+    np.testing.assert_array_equal(game._start_roundabout(x, standing)["roundabout_on"], [1, 1, 0, 1, 1, 1, 0])
     moving = standing.copy()
     moving[:, :, 0] += np.linspace(0.0, 2.0, T + 1)  # a plan that drives is no jam
     assert game._start_roundabout(x, moving) is None
-    x[0, :2] = 0.5 * x[0, :2] + 0.5 * game.goals[0]  # across already: its way leads outward
-    assert not game._across(x, started["roundabout_centre"])[0]
+
+
+def test_a_player_circulates_while_its_way_leads_through_the_jam_and_its_goal_is_not_far_round():
+    """``_across``, round a centre at the origin, for a player at (0.9, 0): its goal 80 degrees
+    counter-clockwise (inward) circulates; 80 degrees clockwise (280 round) goes straight;
+    30 degrees round (the way leads outward) leaves; 0.1 rad round but inside the lane leaves."""
+    from drake_homogame.config import load_scenario_text
+
+    game = HomotopyGame(load_scenario_text(_ring(5, 2.4, 30.0)))
+    polar = [(2.4, np.radians(80)), (2.4, np.radians(-80)), (2.4, np.radians(30)), (0.5, 0.1), (2.4, np.pi)]
+    game.goals = np.array([[r * np.cos(a), r * np.sin(a)] for r, a in polar])
+    x = np.zeros((5, 3))
+    x[:, 0] = [0.9, 0.9, 0.9, 2.0, 0.9]
+    np.testing.assert_array_equal(game._across(x, np.zeros(2)), [True, False, False, False, True])
 
 
 def test_a_ring_jam_turns_into_a_roundabout_and_every_robot_arrives():

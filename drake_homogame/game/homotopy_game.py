@@ -357,8 +357,8 @@ class HomotopyGame:
     def _start_roundabout(self, x: np.ndarray, jam: np.ndarray):
         """``homotopy.roundabout``: the memory of a roundabout round the jam the watch caught,
         whose free plan ``jam`` (P, T+1, 3) keeps players short of their goals standing: its
-        centre is their mean position; each of them farther than ROUNDABOUT_HUB from it whose
-        goal lies across it (``_across``) circulates, on a lane of their mean radius, or wider
+        centre is their mean position; each of them the game drives, farther than
+        ROUNDABOUT_HUB from it, whose goal lies across it (``_across``) circulates, on a lane of their mean radius, or wider
         if their separations (beta_o r_o + 0.1 m each) need it. None if fewer than two would."""
         dt = self.scenario.control.dt
         stands = self._short_of_goals(x) & (np.hypot(*(jam[:, -1, :2] - x[:, :2]).T)
@@ -366,11 +366,13 @@ class HomotopyGame:
         if np.count_nonzero(stands) < 2:
             return None
         centre = x[stands, :2].mean(axis=0)
-        circulates = stands & (np.hypot(*(x[:, :2] - centre).T) >= ROUNDABOUT_HUB) & self._across(x, centre)
+        circulates = (stands & self._driven & (np.hypot(*(x[:, :2] - centre).T) >= ROUNDABOUT_HUB)
+                      & self._across(x, centre))
         if np.count_nonzero(circulates) < 2:
             return None
         radius = np.hypot(*(x[circulates, :2] - centre).T)
-        lane = max(float(radius.mean()), np.count_nonzero(circulates) * (self.separation + 0.1) / (2 * np.pi))
+        n = np.count_nonzero(circulates)  # n robots on a circle of radius L are 2 L sin(pi / n) apart
+        lane = max(float(radius.mean()), (self.separation + 0.1) / (2 * np.sin(np.pi / n)))
         return {"roundabout_centre": centre, "roundabout_lane": [lane],
                 "roundabout_on": circulates.astype(float), "roundabout_time": [0.0]}
 
@@ -379,15 +381,16 @@ class HomotopyGame:
         NH-ORCA's step, the circulating players counter-clockwise round the centre
         (``roundabout_velocities``) on its lane at v_ref, each until the way to its goal leads
         outward (``_across``); the others toward their goals. A topological convention: with
-        every player passing every other on the right, a jam of robots that all want through
-        its middle turns into a circulation. None once nobody circulates, or after
+        every one keeping the centre on its left, a jam of robots that all want through its
+        middle turns into a circulation. None once nobody circulates, or after
         ``homotopy.roundabout_time``: the game drives again, its deadlock watch reset."""
         from ..orca.nh_orca import roundabout_velocities
 
         s, P = self.scenario, self.num_players
         x = x_all[self.roles.players]
         centre = m["roundabout_centre"]
-        circulating = (m["roundabout_on"] > 0.5) & self._across(x, centre) & self._short_of_goals(x)
+        circulating = ((m["roundabout_on"] > 0.5) & self._driven & self._across(x, centre)
+                       & self._short_of_goals(x))
         elapsed = float(m["roundabout_time"][0]) + s.control.dt
         if not circulating.any() or elapsed > s.homotopy.roundabout_time + 1e-9:
             return None
@@ -402,7 +405,8 @@ class HomotopyGame:
         memory = self._packer.pack(**dict(
             m, **PlanMemory.empty(P, self.horizon).as_arrays(), has_previous=[0.0],
             last_positions=x[:, :2].copy(), stalled_for=np.zeros(P), free_blocked=[0.0],
-            watch_valid=[1.0], free_applied=[0.0], cache_age=[m["cache_age"][0] + 1],
+            watch_valid=[1.0], free_applied=[0.0], goal_turn_for=np.zeros(P),
+            cache_valid=np.zeros(S), cache_age=[0.0],  # the plans from before the jam are no warm start
             roundabout_on=circulating.astype(float), roundabout_time=[elapsed]))
         diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
                 "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0, "game_ms": 0.0,

@@ -149,9 +149,9 @@ def preferred_velocities(positions: np.ndarray, goals: np.ndarray, v_max: float,
 def roundabout_velocities(positions: np.ndarray, centre: np.ndarray, circulating: np.ndarray,
                           speed: float, lane: float, preferred: np.ndarray) -> np.ndarray:
     """Preferred velocities (N, 2) round a roundabout at ``centre``: a circulating agent
-    moves counter-clockwise (keeping the centre on its left, everyone passing everyone on
-    the right) at ``speed``, steered toward the circle of radius ``lane``; the others keep
-    ``preferred`` (N, 2)."""
+    moves counter-clockwise (keeping the centre on its left, as in right-hand traffic) at
+    ``speed``, steered toward the circle of radius ``lane``; the others keep ``preferred``
+    (N, 2)."""
     rel = positions - centre
     r = np.maximum(np.hypot(rel[:, 0], rel[:, 1]), 1e-9)
     radial = rel / r[:, None]
