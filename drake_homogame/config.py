@@ -225,14 +225,14 @@ class HomotopyConfig:
     does not move the robot, so the gradient does not even ask for it).
 
     ``roundabout`` (ours, with ``game.fallback: nh-orca``): when the deadlock watch has kept
-    the free candidate out, no class is feasible and the free plan keeps the jammed players
-    standing, the jam becomes a roundabout round its centre for up to ``roundabout_time``
-    seconds (``HomotopyGame._roundabout_tick``): the jammed players circulate
-    counter-clockwise under NH-ORCA's steps, each until the way to its goal leads outward
-    (``HomotopyGame._across``). Without
-    it the jam gets single NH-ORCA steps between the game's ticks, which a ring of six or
-    more robots round a seventh never leaves (the game's plan from there stands: the unicycle
-    linearized at v = 0 sees no way round).
+    the free candidate out, no class is feasible and the free plan keeps standing at least
+    ``roundabout_min`` players that would circulate, the jam becomes a roundabout round its
+    centre for up to ``roundabout_time`` seconds (``HomotopyGame._roundabout_tick``): they
+    circulate counter-clockwise under NH-ORCA's steps, each until the way to its goal leads
+    outward (``HomotopyGame._across``). Without it the jam gets single NH-ORCA steps between
+    the game's ticks, which a ring of seven robots round an eighth never leaves (the game's
+    plan from there stands: the unicycle linearized at v = 0 sees no way round). Smaller jams
+    keep those steps, which measured faster there (README, "A jam becomes a roundabout").
     """
 
     beta_o: float = 1.0
@@ -247,6 +247,7 @@ class HomotopyConfig:
     retry_failed: bool = True
     goal_turn: bool = True
     roundabout: bool = True
+    roundabout_min: int = 5
     roundabout_time: float = 20.0
 
 
@@ -631,6 +632,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
         _require_positive(getattr(hom, field), f"homotopy.{field}")
     _require_positive(hom.stall_time, "homotopy.stall_time")
     _require_positive(hom.roundabout_time, "homotopy.roundabout_time")
+    if hom.roundabout_min < 2:
+        raise ScenarioError(f"homotopy.roundabout_min: must be 2 or more, got {hom.roundabout_min}")
     for field in ("lambda_pen", "lambda_time", "lambda_enter"):
         if getattr(hom, field) < 0:
             raise ScenarioError(f"homotopy.{field}: must be non-negative, got {getattr(hom, field)}")

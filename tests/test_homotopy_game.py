@@ -417,6 +417,8 @@ def test_a_jam_circulates_the_players_whose_goals_lie_across_it():
     moving = standing.copy()
     moving[:, :, 0] += np.linspace(0.0, 2.0, T + 1)  # a plan that drives is no jam
     assert game._start_roundabout(x, moving) is None
+    scenario.homotopy.roundabout_min = 6  # five would circulate: too few
+    assert game._start_roundabout(x, standing) is None
 
 
 def test_a_player_circulates_while_its_way_leads_through_the_jam_and_its_goal_is_not_far_round():

@@ -358,8 +358,9 @@ class HomotopyGame:
         """``homotopy.roundabout``: the memory of a roundabout round the jam the watch caught,
         whose free plan ``jam`` (P, T+1, 3) keeps players short of their goals standing: its
         centre is their mean position; each of them the game drives, farther than
-        ROUNDABOUT_HUB from it, whose goal lies across it (``_across``) circulates, on a lane of their mean radius, or wider
-        if their separations (beta_o r_o + 0.1 m each) need it. None if fewer than two would."""
+        ROUNDABOUT_HUB from it, whose goal lies across it (``_across``) circulates, on a lane
+        of their mean radius, or wider if their separations (beta_o r_o + 0.1 m each) need
+        it. None if fewer than ``homotopy.roundabout_min`` would."""
         dt = self.scenario.control.dt
         stands = self._short_of_goals(x) & (np.hypot(*(jam[:, -1, :2] - x[:, :2]).T)
                                              < JAM_SPEED * self.horizon * dt)
@@ -368,7 +369,7 @@ class HomotopyGame:
         centre = x[stands, :2].mean(axis=0)
         circulates = (stands & self._driven & (np.hypot(*(x[:, :2] - centre).T) >= ROUNDABOUT_HUB)
                       & self._across(x, centre))
-        if np.count_nonzero(circulates) < 2:
+        if np.count_nonzero(circulates) < self.scenario.homotopy.roundabout_min:
             return None
         radius = np.hypot(*(x[circulates, :2] - centre).T)
         n = np.count_nonzero(circulates)  # n robots on a circle of radius L are 2 L sin(pi / n) apart
