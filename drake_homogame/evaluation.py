@@ -702,6 +702,7 @@ ABLATION_VARIANTS = (  # (label, controller, overrides)
     ("ours without arrival selection", "homotopy", ("homotopy.selection=potential",)),
     ("ours without the free candidate", "homotopy", ("homotopy.free_candidate=false",)),
     ("ours without the NH-ORCA escape", "homotopy", ("game.fallback=brake",)),
+    ("ours without the roundabout", "homotopy", ("homotopy.roundabout=false",)),
     ("ours", "homotopy", ()),
 )
 
