@@ -290,7 +290,7 @@ class HomotopyGame:
         stalled = np.zeros(len(x))
         if m["watch_valid"][0] > 0.5 and was_free:
             plan = m["states"]  # the free plan applied at the last tick
-            stands = np.hypot(*(plan[:, -1, :2] - plan[:, 0, :2]).T) < JAM_SPEED * self.horizon * dt
+            stands = self._plan_travel(plan, plan[:, 0, :2]) < self._jam_travel
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
             stalled = np.where(self._stood_still(x, m) & away, m["stalled_for"] + rate * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
@@ -336,8 +336,16 @@ class HomotopyGame:
         away = self._short_of_goals(x)
         if not np.any(away):
             return False
-        moved = np.hypot(*(states[away, -1, :2] - x[away, :2]).T)
-        return float(moved.mean()) < JAM_SPEED * self.horizon * self.scenario.control.dt
+        return float(self._plan_travel(states, x[:, :2])[away].mean()) < self._jam_travel
+
+    def _plan_travel(self, states: np.ndarray, start: np.ndarray) -> np.ndarray:
+        """(P,) how far a plan (P, T+1, 3) takes each player from ``start`` (P, 2) by its end."""
+        return np.hypot(*(states[:, -1, :2] - start).T)
+
+    @property
+    def _jam_travel(self) -> float:
+        """A plan that takes a player less far than this (JAM_SPEED over the horizon) keeps it standing."""
+        return JAM_SPEED * self.horizon * self.scenario.control.dt
 
     def _sweep_to_goals(self, x: np.ndarray, centre: np.ndarray) -> np.ndarray:
         """(P,) the angle [0, 2 pi) each player (states ``x``) still has to go counter-clockwise
@@ -361,18 +369,16 @@ class HomotopyGame:
         ROUNDABOUT_HUB from it, whose goal lies across it (``_across``) circulates, on a lane
         of their mean radius, or wider if their separations (beta_o r_o + 0.1 m each) need
         it. None if fewer than ``homotopy.roundabout_min`` would."""
-        dt = self.scenario.control.dt
-        stands = self._short_of_goals(x) & (np.hypot(*(jam[:, -1, :2] - x[:, :2]).T)
-                                             < JAM_SPEED * self.horizon * dt)
+        stands = self._short_of_goals(x) & (self._plan_travel(jam, x[:, :2]) < self._jam_travel)
         if np.count_nonzero(stands) < 2:
             return None
         centre = x[stands, :2].mean(axis=0)
         circulates = (stands & self._driven & (np.hypot(*(x[:, :2] - centre).T) >= ROUNDABOUT_HUB)
                       & self._across(x, centre))
-        if np.count_nonzero(circulates) < self.scenario.homotopy.roundabout_min:
+        n = np.count_nonzero(circulates)  # n robots on a circle of radius L are 2 L sin(pi / n) apart
+        if n < self.scenario.homotopy.roundabout_min:
             return None
         radius = np.hypot(*(x[circulates, :2] - centre).T)
-        n = np.count_nonzero(circulates)  # n robots on a circle of radius L are 2 L sin(pi / n) apart
         lane = max(float(radius.mean()), (self.separation + 0.1) / (2 * np.sin(np.pi / n)))
         return {"roundabout_centre": centre, "roundabout_lane": [lane],
                 "roundabout_on": circulates.astype(float), "roundabout_time": [0.0]}
@@ -409,14 +415,27 @@ class HomotopyGame:
             watch_valid=[1.0], free_applied=[0.0], goal_turn_for=np.zeros(P),
             cache_valid=np.zeros(S), cache_age=[0.0],  # the plans from before the jam are no warm start
             roundabout_on=circulating.astype(float), roundabout_time=[elapsed]))
-        diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
-                "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0, "game_ms": 0.0,
-                "num_valid": float(plan.num_valid if plan else 0), "feasible": 0.0,
-                **{f"cost_{k}": np.inf for k in range(S)}, **{f"penalty_{k}": 0.0 for k in range(S)},
-                **{f"status_{k}": float(SKIPPED) for k in range(S)},
-                "status": 0.0, "solved": 0.0, "failures": 1.0, "class_switches": 0.0, "selected": -1.0,
-                "goal_turns": 0.0, "roundabout_ticks": 1.0, **dict.fromkeys(self.class_fields, np.nan)}
+        unsolved = self._diagnostics(plan, 0.0, 0, np.full(S, np.inf), np.zeros(S), np.full(S, float(SKIPPED)))
+        diag = {**unsolved, **self._unsolved(0.0, roundabout=True)}
         return self.roles.full_command(commands), memory, diag
+
+    def _diagnostics(self, plan, game_ms: float, feasible: int, costs, penalties, statuses) -> dict:
+        """A tick's planner and game timings and its candidates' scores (``diagnostic_fields``)."""
+        S = self.slots
+        return {"planner_ms": plan.planner_ms if plan is not None else 0.0,
+                "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,
+                "game_ms": game_ms, "num_valid": float(plan.num_valid if plan else 0),
+                "feasible": float(feasible),
+                **{f"cost_{k}": float(costs[k]) for k in range(S)},
+                **{f"penalty_{k}": float(penalties[k]) for k in range(S)},
+                **{f"status_{k}": float(statuses[k]) for k in range(S)}}
+
+    def _unsolved(self, status: float, roundabout: bool) -> dict:
+        """The rest of the diagnostics of a tick that applies no game solution (a fallback, or
+        a roundabout's NH-ORCA step)."""
+        return {"status": status, "solved": 0.0, "failures": 1.0, "class_switches": 0.0, "selected": -1.0,
+                "goal_turns": 0.0, "roundabout_ticks": float(roundabout),
+                **dict.fromkeys(self.class_fields, np.nan)}
 
     def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None):
         s = self.scenario
@@ -428,8 +447,7 @@ class HomotopyGame:
             going = self._roundabout_tick(x_all, m, velocities, plan)
             if going is not None:
                 return going
-            m = dict(m, roundabout_on=np.zeros(len(x)), stalled_for=np.zeros(len(x)),
-                     free_blocked=[0.0], free_applied=[0.0])
+            m = dict(m, roundabout_on=np.zeros(len(x)))  # its last tick reset the watch
         previous = PlanMemory.from_arrays(m)
         previous_class = m["previous_class"] if m["has_previous"][0] > 0.5 else None
         candidates = list(plan.top)[:K] if plan is not None else []
@@ -547,13 +565,7 @@ class HomotopyGame:
             elif self.retry_steps and np.all(np.isfinite(sol.states)):
                 iterates[k] = sol
         feasible = int(np.isfinite(costs).sum())
-        diag = {"planner_ms": plan.planner_ms if plan is not None else 0.0,
-                "prefilter_ms": plan.prefilter_ms if plan is not None else 0.0,
-                "game_ms": 1e3 * game_time, "num_valid": float(plan.num_valid if plan else 0),
-                "feasible": float(feasible),
-                **{f"cost_{k}": float(costs[k]) for k in range(S)},
-                **{f"penalty_{k}": float(penalties[k]) for k in range(S)},
-                **{f"status_{k}": float(statuses[k]) for k in range(S)}}
+        diag = self._diagnostics(plan, 1e3 * game_time, feasible, costs, penalties, statuses)
 
         if feasible == 0:
             started = (self._start_roundabout(x, jam)
@@ -571,9 +583,7 @@ class HomotopyGame:
                 m_new.update(self._cache(classes, solutions, iterates))
             else:
                 m_new["cache_age"] = [cache_age + 1]
-            diag.update(status=float(statuses[order[0]]) if order else 0.0, solved=0.0,
-                        failures=1.0, class_switches=0.0, selected=-1.0, goal_turns=0.0, roundabout_ticks=0.0,
-                        **dict.fromkeys(self.class_fields, np.nan))
+            diag.update(self._unsolved(float(statuses[order[0]]) if order else 0.0, roundabout=False))
             return self.roles.full_command(tick.command), self._packer.pack(**m_new), diag
 
         best = int(np.argmin(costs))
