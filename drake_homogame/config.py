@@ -21,6 +21,7 @@ from pydrake.common.yaml import yaml_load_typed
 from .prediction import PREDICTION_MODES
 
 CONTROLLERS = ("homotopy", "baseline", "nh-orca")
+RECOVERY_RAMPS = ("unicycle", "top-speed")  # game.recovery_ramp (game/ocp.py recovery_ramps)
 FALLBACKS = ("brake", "nh-orca")  # game.fallback: a tick with no solution and no safe plan to replay
 SOLVERS = ("snopt", "ipopt", "sqp-rti")
 RTI_QP_SOLVERS = ("piqp", "osqp")
@@ -141,6 +142,14 @@ class GameConfig:
     candidate's plan is the jam itself (its players short of their goals average under
     0.1 m/s), NH-ORCA's step drives at once (no replay of the jammed plan, no retries).
 
+    ``recovery_ramp``: how fast a pair of players already closer than its margin is asked to
+    get back to it (``game/ocp.py`` ``coupling_margins``; predicted agents keep ``top-speed``).
+    ``unicycle`` (the default since issue 17): what the robots can gain by turning away at
+    the turn-rate bound and driving, so robots that face each other (v_min = 0) are asked
+    only to hold their distance, and standing still stays feasible; ``top-speed`` (before):
+    v_max dt per step whatever the headings, infeasible for such a pair (every solve fails
+    until the fallback moves them).
+
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
     the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
@@ -182,6 +191,7 @@ class GameConfig:
     replay_tolerance: float = 0.1
     rti_retry_steps: int = 1
     fallback: str = "nh-orca"
+    recovery_ramp: str = "unicycle"
 
 
 @dc.dataclass
@@ -217,12 +227,14 @@ class HomotopyConfig:
     their references before falling back, as the baseline game does with its one solve
     (before issue 15 the homotopy game did not).
 
-    ``goal_turn`` (ours): a player short of its goal but within reach of it over the
-    horizon, facing more than ``homotopy_game.ALIGNED`` away from it, that has stood for
-    ``stall_time`` under a plan that stands too, turns in place toward its goal. The OCP's
-    4 s horizon is myopic there: turning round costs more effort (w_omega) than the few
-    tracking steps it wins, so staying 0.2 m short is its optimum (and at v = 0 turning
-    does not move the robot, so the gradient does not even ask for it).
+    ``goal_turn`` (ours): a player short of its goal, facing more than
+    ``homotopy_game.ALIGNED`` away from where it is going (its goal within reach over the
+    horizon, v_max T dt; farther, its reference at the horizon's end along the selected
+    candidate's path), that has stood for ``stall_time`` under a plan that stands too, turns
+    in place toward it. The OCP's 4 s horizon is myopic there: turning round costs more
+    effort (w_omega) than the few tracking steps it wins, so staying 0.2 m short is its
+    optimum, and at v = 0 turning does not move the robot, so the gradient does not even ask
+    for it (SQP-RTI, warm-started from a standing plan, stays there wherever it is).
 
     ``roundabout`` (ours, with ``game.fallback: nh-orca``): when the deadlock watch has kept
     the free candidate out, no class is feasible and the free plan keeps standing at least
@@ -613,6 +625,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                             f"(choose from {', '.join(RTI_QP_SOLVERS)})")
     if game.solver not in SOLVERS:
         raise ScenarioError(f"game.solver: unknown solver {game.solver!r} (choose from {', '.join(SOLVERS)})")
+    if game.recovery_ramp not in RECOVERY_RAMPS:
+        raise ScenarioError(f"game.recovery_ramp: unknown {game.recovery_ramp!r} (choose from {', '.join(RECOVERY_RAMPS)})")
     if game.fallback not in FALLBACKS:
         raise ScenarioError(f"game.fallback: unknown {game.fallback!r} (choose from {', '.join(FALLBACKS)})")
     for field in ("min_distance", "major_iterations_limit", "iterations_limit",

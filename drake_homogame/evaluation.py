@@ -703,6 +703,7 @@ ABLATION_VARIANTS = (  # (label, controller, overrides)
     ("ours without the free candidate", "homotopy", ("homotopy.free_candidate=false",)),
     ("ours without the NH-ORCA escape", "homotopy", ("game.fallback=brake",)),
     ("ours without the roundabout", "homotopy", ("homotopy.roundabout=false",)),
+    ("ours with the top-speed recovery ramp", "homotopy", ("game.recovery_ramp=top-speed",)),
     ("ours", "homotopy", ()),
 )
 

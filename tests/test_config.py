@@ -56,6 +56,7 @@ BAD = [
     (TWO + "limitz: {v_max: 1}\n", "limitz: unknown field 'limitz'"),
     (TWO.replace("goal: [4.0, 0.0]", "goal: [4.0, 0.0], colour: red"), "agents[0].colour: unknown field 'colour'"),
     (TWO + "game: {solver: cplex}\n", "game.solver: unknown solver 'cplex' (choose from snopt, ipopt, sqp-rti)"),
+    (TWO + "game: {recovery_ramp: fast}\n", "game.recovery_ramp: unknown 'fast' (choose from unicycle, top-speed)"),
     (TWO + "control: {horizon: 2.5}\n", "control.horizon: expected an integer, got 2.5"),
     (TWO + "game: {rti_screen_distance: 0}\n", "game.rti_screen_distance: must be positive, got 0.0"),
     (TWO + "game: {rti_retry_steps: -1}\n", "game.rti_retry_steps: must be 0 or more, got -1"),

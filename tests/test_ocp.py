@@ -79,3 +79,50 @@ def test_ipopt_is_selectable(crossing):
     game = BaselineGame(scenario)
     sol = game.solve(x0, None)
     assert sol.solver == "ipopt" and sol.success
+
+
+def test_separation_gain_is_what_a_unicycle_can_make_up():
+    from drake_homogame.config import LimitsConfig
+    from drake_homogame.game.ocp import separation_gain
+    lim, dt, T = LimitsConfig(), 0.1, 40
+    away = np.array([[1.0, 0.0]] * 3)
+    gain = separation_gain(np.array([0.0, np.pi / 2, np.pi]), away, lim, dt, T)
+    np.testing.assert_allclose(gain[0], lim.v_max * dt * np.arange(1, T + 1))  # facing away: top speed
+    assert 0 < gain[1, 0] < 0.01 and gain[1, -1] < gain[0, -1]  # sideways: once turned
+    turn = int(np.ceil(np.pi / 2 / (lim.omega_max * dt)))  # facing it, no reverse: not before 90 deg
+    assert np.all(gain[2, :turn - 1] == 0) and gain[2, -1] > 0
+
+
+def test_a_pair_under_the_margin_that_cannot_back_off_is_asked_to_hold_it():
+    from drake_homogame.config import LimitsConfig
+    from drake_homogame.game.ocp import coupling_margins, recovery_ramps
+    lim, dt, T = LimitsConfig(), 0.1, 40
+    x0 = np.array([[0.0, 0.0, 0.0], [0.95, 0.0, np.pi], [0.0, 3.0, 0.0]])  # R1, R2 head-on
+    pairs = [(0, 1), (0, 2)]
+    hold, far = coupling_margins(x0, pairs, 1.0, recovery_ramps("unicycle", lim, dt, T))
+    turn = int(np.ceil(np.pi / 2 / (lim.omega_max * dt)))
+    assert np.all(hold[:turn] <= 0.95) and np.all(hold >= 0.95 - 1e-3) and np.all(far == 1.0)
+    before, _ = coupling_margins(x0, pairs, 1.0, recovery_ramps("top-speed", lim, dt, T))
+    np.testing.assert_allclose(before, np.minimum(1.0, 0.95 - 0.02 + lim.v_max * dt * np.arange(1, T + 1)))
+
+
+def test_robots_under_the_margin_that_cannot_back_off_keep_a_feasible_game():
+    """game.recovery_ramp unicycle: three robots each facing into another, the pairs at
+    1.0001 / 0.9999 / 1.0 m (`homogame run --agents 3 --seed 16 --set game.solver=snopt` at
+    t = 6.2 s, commit 46abb29): SNOPT solves the game and nobody gets closer; with
+    ``top-speed`` every solve of that state failed (80 failed ticks in a row on that seed)."""
+    from drake_homogame.scenarios import random_scenario
+    x0 = np.array([[-0.2652, -0.1868, 0.1235], [-0.4804, 0.7899, -0.0328], [0.4729, 0.4878, -2.4162]])
+    scenario = random_scenario(3, 16)
+    scenario.game.solver = "snopt"
+    pairs = [(0, 1), (0, 2), (1, 2)]
+    solved = {}
+    for ramp in ("unicycle", "top-speed"):
+        scenario.game.recovery_ramp = ramp
+        solved[ramp] = BaselineGame(scenario).solve(x0, None)
+    assert not solved["top-speed"].success
+    sol = solved["unicycle"]
+    assert sol.success
+    for i, j in pairs:
+        start = np.linalg.norm(x0[i, :2] - x0[j, :2])
+        assert np.linalg.norm(sol.states[i, 1:, :2] - sol.states[j, 1:, :2], axis=1).min() >= min(start, 1.0) - 2e-3

@@ -10,8 +10,9 @@ initial state bounds, the cost coefficients and the references inside the callba
 Coupling constraints, for k = 1..T (x_0 is fixed, so a constraint at k = 0 could only make an
 already-violated start infeasible). When a pair is already closer than the margin (an
 irrational agent cut in, or tracking error), the margin demanded at step k ramps back from
-the current distance at one robot's top speed, min(margin, d_0 - 0.02 + v_max dt k), so the
-problem stays feasible instead of failing every tick until the pair separates:
+the current distance, min(margin, d_0 - 0.02 + ramp_k), so the problem stays feasible instead
+of failing every tick until the pair separates (``recovery_ramp``: by default what the
+unicycles can gain by turning away, never more than standing keeps where they cannot):
 
 * ``"distance"`` (baseline, eq. potential_BASE): ||p^i_k - p^j_k||^2 >= d_min^2 for i < j.
 * ``"homotopy"`` (eq. potential_nom, g_h^{ij}): for every ordered pair i != j,
@@ -143,13 +144,54 @@ def distance_constraint_values(p_i: np.ndarray, p_j: np.ndarray):
     return np.einsum("...j,...j->...", e, e), 2 * e, -2 * e
 
 
-def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp: np.ndarray) -> list:
+RECOVERY_SLACK = 0.02  # m: the recovery ramp starts this far under the current distance
+STANDING_TOLERANCE = 1e-3  # m: a pair that cannot gain ground may close in by this per tick
+
+
+def separation_gain(heading: np.ndarray, away: np.ndarray, limits, dt: float, T: int) -> np.ndarray:
+    """(..., T): how far a unicycle heading ``heading`` (...,) can get along the unit vectors
+    ``away`` (..., 2) by step k = 1..T: turning towards them at the turn-rate bound and driving
+    (forward at v_max, or backward at -v_min) only while that gains ground; the heading of
+    step s is taken at its middle (``dynamics.unicycle_step``'s arc). Facing away it is
+    v_max dt k; facing the other way with v_min = 0, nothing until it has turned past 90 deg."""
+    alpha = np.abs(np.angle(np.exp(1j * (np.arctan2(away[..., 1], away[..., 0]) - heading))))
+    turned = max(min(limits.omega_max, -limits.omega_min), 0.0) * dt * (np.arange(T) + 0.5)
+    ahead = np.cos(np.maximum(alpha[..., None] - turned, 0.0)).clip(0.0)
+    behind = np.cos(np.maximum(np.pi - alpha[..., None] - turned, 0.0)).clip(0.0)
+    return dt * np.maximum(limits.v_max * np.cumsum(ahead, -1), max(-limits.v_min, 0.0) * np.cumsum(behind, -1))
+
+
+def recovery_ramps(ramp: str, limits, dt: float, T: int):
+    """``game.recovery_ramp`` as a function (heading (...,), away (..., 2)) -> (..., T): the
+    ground one agent is asked to make up along ``away`` by step k. ``unicycle``:
+    ``separation_gain``; ``top-speed`` (before issue 17): v_max dt k whatever the heading."""
+    if ramp == "top-speed":
+        return lambda heading, away: np.broadcast_to(limits.v_max * dt * np.arange(1, T + 1),
+                                                     np.shape(heading) + (T,))
+    return lambda heading, away: separation_gain(heading, away, limits, dt, T)
+
+
+def _recovered(distance: np.ndarray, gain: np.ndarray) -> np.ndarray:
+    """The margin ramping back from ``distance`` by ``gain`` (RECOVERY_SLACK under it), never
+    more than STANDING_TOLERANCE below it: a pair that cannot gain ground is asked to hold it."""
+    return np.maximum(distance + np.maximum(gain - RECOVERY_SLACK, -STANDING_TOLERANCE), 0.0)
+
+
+def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp) -> list:
     """Per pair, the margin at k = 1..T: ``full_margin``, or, for a pair already closer,
-    ramping back from the current distance: min(full, d_0 - 0.02 + ramp_k)."""
+    ramping back from the current distance by the mean of what each can gain moving away from
+    the other (``recovery_ramps``): min(full, d_0 - 0.02 + ramp_k). Both facing away, that
+    is v_max dt k."""
     out = []
     for i, j in pairs:
-        d0 = float(np.hypot(*(x_init[i, :2] - x_init[j, :2])))
-        out.append(np.minimum(full_margin, max(d0 - 0.02, 0.0) + ramp))
+        e = x_init[i, :2] - x_init[j, :2]
+        d0 = float(np.hypot(*e))
+        if d0 >= full_margin:
+            out.append(np.full(len(ramp(0.0, e)), full_margin))
+            continue
+        e = e / d0 if d0 > 0 else np.array([1.0, 0.0])
+        gain = 0.5 * (ramp(x_init[i, 2], e) + ramp(x_init[j, 2], -e))
+        out.append(np.minimum(full_margin, _recovered(d0, gain)))
     return out
 
 
@@ -245,9 +287,11 @@ def obstacle_margins(x_init: np.ndarray, obstacles: np.ndarray, margin: np.ndarr
     (T,), or where that cannot be had, no less than the agent standing still would keep from
     it at step k, plus ``ramp`` (what moving away at top speed gains): a predicted agent that
     walks at a robot does not make its OCP infeasible (the robot gets out of the way as well
-    as it can) and one already closer than the margin is let go of gradually."""
+    as it can) and one already closer than the margin is let go of gradually. (Not
+    ``separation_gain``: a robot can also gain on a walker by moving across its way, which
+    that leaves out, and would let the plans pass closer to walkers.)"""
     d_stay = np.linalg.norm(x_init[:, None, None, :2] - obstacles[None, :, 1:], axis=-1)  # (N, O, T)
-    return np.minimum(margin[None, None, :], np.maximum(d_stay - 0.02, 0.0) + ramp)
+    return np.minimum(margin[None, None, :], np.maximum(d_stay - RECOVERY_SLACK, 0.0) + ramp)
 
 
 def agent_cost(states: np.ndarray, commands: np.ndarray, references: np.ndarray,
@@ -360,7 +404,8 @@ class PotentialGameOcp:
                 b.evaluator().SetGradientSparsityPattern(list(zip(rows.tolist(), cols.tolist())))
                 self.pairs.append((i, j))
                 self._pair_bindings.append(b)
-        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
+        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)  # predicted agents' (obstacle_margins)
+        self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, T)
 
         # Predicted agents (not players): their positions at k = 1..T are data, updated in
         # place each solve; every agent keeps the distance margin from them (growing along
@@ -432,7 +477,7 @@ class PotentialGameOcp:
             self._tracking[i].evaluator().UpdateCoefficients(
                 np.diag(diag), (-2.0 * wk * r).reshape(-1), float(np.sum(wk * r * r)), True)
         self._tau[:] = references[:, 1:, :]
-        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._ramp)
+        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp)
         for n, margin in enumerate(margins):
             if self.coupling == "distance":
                 self._pair_bindings[n].evaluator().set_bounds(margin ** 2, np.full(T, np.inf))

@@ -59,7 +59,7 @@ from ..dynamics import unicycle_step_with_jacobians
 from .ocp import (COUPLINGS, PAIR_DISTANCE, PAIR_DROPPED, OcpSolution, coupling_margins,
                   distance_constraint_values, pair_modes,
                   guess_from_references, homotopy_constraint_values, obstacle_intrusion,
-                  obstacle_margins, potential)
+                  obstacle_margins, potential, recovery_ramps)
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
 DROPPED_ROW = 1e6  # a pair's row without g_h (local classes): satisfied by this much, screened out
@@ -188,7 +188,8 @@ class SqpRtiOcp:
         self._u[rs:] = np.inf
         # Coupling signs: distance rows are "J p + s >= rhs", homotopy rows "J p - s <= rhs".
         self._slack_sign = 1.0 if coupling == "distance" else -1.0
-        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)
+        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)  # predicted agents' (ocp.obstacle_margins)
+        self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, T)
         self._full_margin = game.min_distance if coupling == "distance" else beta_r
         self.qp_solver = game.rti_qp_solver
         if self.qp_solver == "osqp":
@@ -380,7 +381,7 @@ class SqpRtiOcp:
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
-        margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._ramp))
+        margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp))
         self._obs = None
         if self.obstacle_rows:
             self._obs = np.asarray(obstacles, float)
