@@ -364,6 +364,35 @@ def test_a_robot_short_of_its_goal_and_facing_away_turns_and_arrives(solver, goa
         assert not r1["reached"] and metrics.get("goal_turns", 0) == 0
 
 
+def test_a_robot_far_from_its_goal_standing_and_facing_away_turns_along_its_path():
+    """Beyond reach of its goal (4 m), a robot that has stood for stall_time facing away under
+    a plan that stands (stress N = 8 seed 39: R5 stood 4.2 m short, 166 degrees off, for the
+    last 20 s) turns in place toward where its selected path leads over the horizon (here
+    north, up the path's first leg), not toward the goal's bearing; within reach, toward its
+    goal; a robot whose plan drives on is left alone."""
+    from drake_homogame.config import load_scenario_text
+
+    scenario = load_scenario_text(FACING_AWAY.replace("goal: [0.3, 0.0]", "goal: [4.0, 0.0]"))
+    game = HomotopyGame(scenario)
+    c = scenario.control
+    x = np.array([[0.0, 0.0, -2.5], [-3.0, 4.0, 0.0]])
+    m = dict(game._packer.unpack(game.initial_memory()), watch_valid=[1.0], last_positions=x[:, :2].copy(),
+             goal_turn_for=np.full(2, scenario.homotopy.stall_time))
+    standing = np.repeat(x[:, None], c.horizon + 1, axis=1)
+    paths = (np.array([[0.0, 0.0], [0.0, 3.0], [4.0, 0.0]]), game.straight_paths[1])
+    turning, commands, _ = game._goal_turn(x, m, standing, paths)
+    assert turning[0] and commands[0, 0] == 0.0 and commands[0, 1] < 0  # clockwise: -2.5 -> pi/2
+    near = x.copy()
+    near[0, :2] = [2.5, 0.0]  # 1.5 m from the goal: toward it (0 rad: counter-clockwise)
+    m["last_positions"] = near[:, :2].copy()
+    turning, commands, _ = game._goal_turn(near, m, np.repeat(near[:, None], c.horizon + 1, axis=1), paths)
+    assert turning[0] and commands[0, 1] > 0
+    driving = standing.copy()
+    driving[0, -1, :2] = [0.0, 1.5]
+    turning, _, stood = game._goal_turn(x, m | {"last_positions": x[:, :2].copy()}, driving, paths)
+    assert not turning[0] and stood[0] == 0.0
+
+
 def test_the_deadlock_watch_waits_longer_for_a_robot_whose_plan_drives_on(crossing):
     """A robot standing under the free candidate counts towards a deadlock at full rate while
     its plan stands too, at 1 / WAIT_PATIENCE while the plan says it will drive on (a wait

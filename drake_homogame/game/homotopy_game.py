@@ -299,20 +299,25 @@ class HomotopyGame:
         return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
                 "watch_valid": [1.0]}
 
-    def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray):
-        """``homotopy.goal_turn``: (P,) the players to turn in place toward their goals this
-        tick, their commands (P, 2), and the seconds each has stood facing away from its goal
-        within reach of it (v_max T dt) under a plan (``states`` (P, T+1, 3), the selected
-        one) that stands too (moves less than STALL_SPEED over the horizon)."""
+    def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray, paths):
+        """``homotopy.goal_turn``: (P,) the players to turn in place toward where they are
+        going this tick, their commands (P, 2), and the seconds each has stood facing more
+        than ALIGNED away from it under a plan (``states`` (P, T+1, 3), the selected one)
+        that stands too (moves less than STALL_SPEED over the horizon). Where it is going:
+        its goal within reach (v_max T dt), else its reference at the horizon's end along the
+        selected candidate's ``paths``."""
         s = self.scenario
         c, lim = s.control, s.limits
-        delta = self.goals - x[:, :2]
-        distance = np.hypot(*delta.T)
-        error = wrap_angle(np.arctan2(delta[:, 1], delta[:, 0]) - x[:, 2])
         plan_moves = np.hypot(*(states[:, -1, :2] - x[:, :2]).T)
-        stuck = (self._short_of_goals(x) & (distance <= lim.v_max * c.horizon * c.dt)
-                 & (np.abs(error) > ALIGNED) & self._stood_still(x, m)
-                 & (plan_moves < STALL_SPEED * c.horizon * c.dt))
+        standing = (self._short_of_goals(x) & self._stood_still(x, m)
+                    & (plan_moves < STALL_SPEED * c.horizon * c.dt))
+        target = self.goals.copy()
+        far = standing & (np.hypot(*(self.goals - x[:, :2]).T) > lim.v_max * c.horizon * c.dt)
+        if np.any(far):
+            target[far] = candidate_references(x, paths, c)[far, -1]
+        delta = target - x[:, :2]
+        error = wrap_angle(np.arctan2(delta[:, 1], delta[:, 0]) - x[:, 2])
+        stuck = standing & (np.abs(error) > ALIGNED)
         stood = np.where(stuck, m["goal_turn_for"] + c.dt, 0.0) if s.homotopy.goal_turn else np.zeros(len(x))
         turning = stood >= s.homotopy.stall_time - 1e-9
         commands = brake_command(len(x), lim)
@@ -588,7 +593,7 @@ class HomotopyGame:
 
         best = int(np.argmin(costs))
         tick = success_tick(solutions[best])
-        turning, turn_commands, stood = self._goal_turn(x, m, solutions[best].states)
+        turning, turn_commands, stood = self._goal_turn(x, m, solutions[best].states, paths[best])
         turning &= self._driven  # a scripted player's command is its script's
         command = np.where(turning[:, None], turn_commands, tick.command)
         selected = classes[best]
