@@ -145,8 +145,9 @@ class GameConfig:
     ``recovery_ramp``: how fast a pair of players already closer than its margin is asked to
     get back to it (``game/ocp.py`` ``coupling_margins``; predicted agents keep ``top-speed``).
     ``unicycle`` (the default since issue 17): what the robots can gain by turning away at
-    the turn-rate bound and driving, so robots that face each other (v_min = 0) are asked
-    only to hold their distance, and standing still stays feasible; ``top-speed`` (before):
+    the turn-rate bound and driving (the less able of the pair's), so robots that face each
+    other (v_min = 0) are asked only to hold their distance, and standing still stays
+    feasible for each such pair; ``top-speed`` (before):
     v_max dt per step whatever the headings, infeasible for such a pair (every solve fails
     until the fallback moves them).
 

@@ -383,9 +383,10 @@ def test_a_robot_far_from_its_goal_standing_and_facing_away_turns_along_its_path
     turning, commands, _ = game._goal_turn(x, m, standing, paths)
     assert turning[0] and commands[0, 0] == 0.0 and commands[0, 1] < 0  # clockwise: -2.5 -> pi/2
     near = x.copy()
-    near[0, :2] = [2.5, 0.0]  # 1.5 m from the goal: toward it (0 rad: counter-clockwise)
+    near[0] = [2.5, 0.0, -0.5]  # 1.5 m from the goal: toward it (0 rad, counter-clockwise),
+    south = (np.array([[2.5, 0.0], [2.5, -3.0], [4.0, 0.0]]), paths[1])  # not down its path
     m["last_positions"] = near[:, :2].copy()
-    turning, commands, _ = game._goal_turn(near, m, np.repeat(near[:, None], c.horizon + 1, axis=1), paths)
+    turning, commands, _ = game._goal_turn(near, m, np.repeat(near[:, None], c.horizon + 1, axis=1), south)
     assert turning[0] and commands[0, 1] > 0
     driving = standing.copy()
     driving[0, -1, :2] = [0.0, 1.5]

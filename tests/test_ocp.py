@@ -104,6 +104,40 @@ def test_a_pair_under_the_margin_that_cannot_back_off_is_asked_to_hold_it():
     assert np.all(hold[:turn] <= 0.95) and np.all(hold >= 0.95 - 1e-3) and np.all(far == 1.0)
     before, _ = coupling_margins(x0, pairs, 1.0, recovery_ramps("top-speed", lim, dt, T))
     np.testing.assert_allclose(before, np.minimum(1.0, 0.95 - 0.02 + lim.v_max * dt * np.arange(1, T + 1)))
+    # a robot between two, facing one with the other behind it, both facing it: every pair
+    # holds (none is asked to separate by the middle one closing in on the other)
+    line = np.array([[-0.9, 0.0, 0.0], [0.0, 0.0, np.pi], [0.9, 0.0, np.pi]])
+    for margin in coupling_margins(line, [(0, 1), (0, 2), (1, 2)], 1.0, recovery_ramps("unicycle", lim, dt, T)):
+        assert np.all(margin[:turn] <= 0.9 + 1e-12) or np.all(margin == 1.0)
+
+
+@pytest.mark.parametrize("other,other_path", [
+    ([0.95, 0.0, np.pi], [[0.95, 0.0], [-3.0, 0.0]]),  # head-on, each facing the other
+    ([0.95, 0.0, np.pi / 2], [[0.95, 0.0], [0.95, 0.001]]),  # R2 at its goal, facing across R1's way
+])
+def test_robots_held_under_the_margin_do_not_creep_closer_tick_after_tick(other, other_path):
+    """R1 0.95 m from R2 and facing it, its reference through R2: 30 ticks of SNOPT's and
+    SQP-RTI's first control, each tick from where the last left them, and they are never
+    closer than at the start (to the solvers' tolerance): the margin that holds them is
+    taken afresh each tick, so it must not let them give ground."""
+    from drake_homogame.dynamics import unicycle_step
+    from drake_homogame.game import make_ocp
+    from drake_homogame.game.homotopy_game import candidate_references
+
+    scenario = load_scenario_text(CROSSING)
+    c = scenario.control
+    for solver in ("snopt", "sqp-rti"):
+        scenario.game.solver = solver
+        ocp = make_ocp(2, c, scenario.limits, scenario.weights, scenario.game, coupling="distance")
+        x = np.array([[0.0, 0.0, 0.0], other])
+        guess = None
+        for _ in range(30):
+            refs = candidate_references(x, [np.array([[0.0, 0.0], [4.0, 0.0]]), np.array(other_path)], c)
+            sol = ocp.solve(x, refs, *(guess or ocp.guess_from_references(x, refs)))
+            u = sol.commands[:, 0] if sol.success else np.zeros((2, 2))
+            guess = (sol.states, sol.commands) if sol.success else None
+            x = unicycle_step(x, u, c.dt)
+            assert np.hypot(*(x[0, :2] - x[1, :2])) >= 0.95 - 2e-3
 
 
 def test_robots_under_the_margin_that_cannot_back_off_keep_a_feasible_game():

@@ -10,9 +10,9 @@ initial state bounds, the cost coefficients and the references inside the callba
 Coupling constraints, for k = 1..T (x_0 is fixed, so a constraint at k = 0 could only make an
 already-violated start infeasible). When a pair is already closer than the margin (an
 irrational agent cut in, or tracking error), the margin demanded at step k ramps back from
-the current distance, min(margin, d_0 - 0.02 + ramp_k), so the problem stays feasible instead
-of failing every tick until the pair separates (``recovery_ramp``: by default what the
-unicycles can gain by turning away, never more than standing keeps where they cannot):
+the current distance, min(margin, d_0 + max(ramp_k - 0.02, 0)), so the problem stays feasible
+instead of failing every tick until the pair separates (``coupling_margins``; by default the
+ramp is what the unicycles can gain by turning away, and a pair that cannot is asked to hold):
 
 * ``"distance"`` (baseline, eq. potential_BASE): ||p^i_k - p^j_k||^2 >= d_min^2 for i < j.
 * ``"homotopy"`` (eq. potential_nom, g_h^{ij}): for every ordered pair i != j,
@@ -145,12 +145,14 @@ def distance_constraint_values(p_i: np.ndarray, p_j: np.ndarray):
 
 
 RECOVERY_SLACK = 0.02  # m: the recovery ramp starts this far under the current distance
-STANDING_TOLERANCE = 1e-3  # m: a pair that cannot gain ground may close in by this per tick
+STANDING_TOLERANCE = 1e-4  # m: a pair that cannot gain ground may close in by this a tick (SNOPT
+# declared a pair held at exactly its distance infeasible, from any guess; 0.1 mm a tick is 1 mm/s)
 
 
 def separation_gain(heading: np.ndarray, away: np.ndarray, limits, dt: float, T: int) -> np.ndarray:
     """(..., T): how far a unicycle heading ``heading`` (...,) can get along the unit vectors
-    ``away`` (..., 2) by step k = 1..T: turning towards them at the turn-rate bound and driving
+    ``away`` (..., 2) by step k = 1..T: turning towards them at the turn-rate bound (the
+    smaller of the two directions': a cautious gain) and driving
     (forward at v_max, or backward at -v_min) only while that gains ground; the heading of
     step s is taken at its middle (``dynamics.unicycle_step``'s arc). Facing away it is
     v_max dt k; facing the other way with v_min = 0, nothing until it has turned past 90 deg."""
@@ -173,15 +175,21 @@ def recovery_ramps(ramp: str, limits, dt: float, T: int):
 
 def _recovered(distance: np.ndarray, gain: np.ndarray) -> np.ndarray:
     """The margin ramping back from ``distance`` by ``gain`` (RECOVERY_SLACK under it), never
-    more than STANDING_TOLERANCE below it: a pair that cannot gain ground is asked to hold it."""
-    return np.maximum(distance + np.maximum(gain - RECOVERY_SLACK, -STANDING_TOLERANCE), 0.0)
+    more than STANDING_TOLERANCE below it: a pair that cannot gain ground is asked to hold it,
+    not let to creep closer tick after tick (each tick starts from the distance it came to)."""
+    return distance + np.maximum(gain - RECOVERY_SLACK, -STANDING_TOLERANCE)
 
 
 def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp) -> list:
     """Per pair, the margin at k = 1..T: ``full_margin``, or, for a pair already closer,
-    ramping back from the current distance by the mean of what each can gain moving away from
-    the other (``recovery_ramps``): min(full, d_0 - 0.02 + ramp_k). Both facing away, that
-    is v_max dt k."""
+    ramping back from the current distance d_0 by what the less able of the two could gain
+    alone moving away from the other (``recovery_ramps``): min(full, d_0 + max(ramp_k - 0.02,
+    -0.0001)). Both facing away, that is v_max dt k, as with ``top-speed``; if either cannot gain
+    ground, the pair holds d_0 (standing keeps it), and a pair that is asked to separate can
+    do so with either robot alone (a robot facing one neighbour with another behind it is
+    not asked to close in on the first to get away from the second). Standing is then
+    feasible for every such pair on its own; g_h rows (``"homotopy"``) take the same margins
+    along their own direction, which standing holds only while the references stay put."""
     out = []
     for i, j in pairs:
         e = x_init[i, :2] - x_init[j, :2]
@@ -190,7 +198,7 @@ def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp) -> lis
             out.append(np.full(len(ramp(0.0, e)), full_margin))
             continue
         e = e / d0 if d0 > 0 else np.array([1.0, 0.0])
-        gain = 0.5 * (ramp(x_init[i, 2], e) + ramp(x_init[j, 2], -e))
+        gain = np.minimum(ramp(x_init[i, 2], e), ramp(x_init[j, 2], -e))
         out.append(np.minimum(full_margin, _recovered(d0, gain)))
     return out
 
