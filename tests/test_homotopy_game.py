@@ -311,7 +311,7 @@ def test_the_deadlock_watch_gives_the_free_candidate_back_when_no_class_is_feasi
     c = crossing.control
     plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
     game = HomotopyGame(crossing)
-    game._jammed = lambda states, x: jam
+    game._jammed = lambda states, x, caught=None: jam
     _, memory, _ = game.step(x, game.initial_memory(), plan)
     m = game._packer.unpack(memory)
     m.update(free_blocked=[crossing.homotopy.stall_time], free_applied=[0.0],
@@ -413,6 +413,30 @@ def test_the_deadlock_watch_waits_longer_for_a_robot_whose_plan_drives_on(crossi
     m.update(states=standing, stalled_for=np.full(3, crossing.homotopy.stall_time - dt))
     watch = game._watch(x, m)
     assert watch["free_blocked"][0] == crossing.homotopy.stall_time  # caught: the free candidate is out
+
+
+def test_a_jam_is_judged_by_the_robots_the_watch_caught(crossing):
+    """Two robots head-on, standing under plans that stand, while a third drives on: the
+    watch catches the two, and a free plan that keeps them standing is their jam (NH-ORCA's
+    step, or a roundabout, takes over) although the average over every robot short of its
+    goal moves (stress N = 10 seed 23: two of ten stood 1.0 m apart from 8 s to the end)."""
+    game = HomotopyGame(crossing)
+    x, _ = _mid_crossing(crossing, 0.3)
+    T, dt, stall = crossing.control.horizon, crossing.control.dt, crossing.homotopy.stall_time
+    m = game._packer.unpack(game.initial_memory())
+    standing = np.repeat(x[:, None, :], T + 1, axis=1)
+    plan = standing.copy()
+    plan[2, :, 0] += np.linspace(0.0, 2.0, T + 1)  # R3 drives on 2 m
+    m.update(watch_valid=[1.0], free_applied=[1.0], last_positions=x[:, :2].copy(), states=plan,
+             stalled_for=np.array([stall - dt, stall - dt, 0.0]))
+    watch = game._watch(x, m)
+    np.testing.assert_array_equal(watch["caught"], [1.0, 1.0, 0.0])
+    assert not game._jammed(plan, x) and game._jammed(plan, x, watch["caught"])
+    # while the free candidate stays out the caught ones are remembered; then forgotten
+    m.update(watch, free_applied=[0.0])
+    np.testing.assert_array_equal(game._watch(x, m)["caught"], [1.0, 1.0, 0.0])
+    m.update(free_blocked=[dt / 2])
+    assert not np.any(game._watch(x, m)["caught"])
 
 
 def _ring(n: int, radius: float, time_limit: float) -> str:

@@ -175,7 +175,7 @@ class HomotopyGame:
             # stood still short of its goal, how long the free candidate stays out, and whether
             # it was applied as a candidate at the last tick
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
-            "free_applied": (1,), "goal_turn_for": (P,),
+            "free_applied": (1,), "goal_turn_for": (P,), "caught": (P,),
             # homotopy.roundabout: its centre, the players still circulating, how long it has run
             "roundabout_centre": (2,), "roundabout_lane": (1,), "roundabout_on": (P,),
             "roundabout_time": (1,),
@@ -294,10 +294,12 @@ class HomotopyGame:
             rate = np.where(stands, 1.0, 1.0 / WAIT_PATIENCE)
             stalled = np.where(self._stood_still(x, m) & away, m["stalled_for"] + rate * dt, 0.0)
         blocked = max(float(m["free_blocked"][0]) - dt, 0.0)
+        caught = m["caught"] if blocked > 0 else np.zeros(len(x))
         if was_free and stalled.max(initial=0.0) >= stall - 1e-9:
+            caught = (stalled >= stall - 1e-9).astype(float)
             blocked, stalled = stall, np.zeros(len(x))
         return {"last_positions": x[:, :2].copy(), "stalled_for": stalled, "free_blocked": [blocked],
-                "watch_valid": [1.0]}
+                "watch_valid": [1.0], "caught": caught}
 
     def _goal_turn(self, x: np.ndarray, m: dict, states: np.ndarray, paths):
         """``homotopy.goal_turn``: (P,) the players to turn in place toward where they are
@@ -335,10 +337,13 @@ class HomotopyGame:
         """(P,) the players (states ``x``) farther from their goals than the goal tolerance."""
         return np.hypot(*(x[:, :2] - self.goals).T) > self.scenario.simulation.goal_tolerance
 
-    def _jammed(self, states: np.ndarray, x: np.ndarray) -> bool:
-        """A plan of the players (P, T+1, 3) in which those short of their goals move on
-        average slower than JAM_SPEED over the horizon: the jam the deadlock watch caught."""
+    def _jammed(self, states: np.ndarray, x: np.ndarray, caught=None) -> bool:
+        """A plan of the players (P, T+1, 3) in which those short of their goals (of them,
+        those the deadlock watch ``caught``, if any) move on average slower than JAM_SPEED
+        over the horizon: the jam the deadlock watch caught."""
         away = self._short_of_goals(x)
+        if caught is not None and np.any(away & (caught > 0.5)):
+            away &= caught > 0.5
         if not np.any(away):
             return False
         return float(self._plan_travel(states, x[:, :2])[away].mean()) < self._jam_travel
@@ -545,7 +550,7 @@ class HomotopyGame:
             order.append(K)
             tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None))
             free = solve_candidate(self.ocp, *tasks[-1])
-            jam = free.states if escapes and free.success and self._jammed(free.states, x) else None
+            jam = free.states if escapes and free.success and self._jammed(free.states, x, watch["caught"]) else None
             results.append(None if jam is not None else free)
         if s.homotopy.retry_failed and none_succeeded() and not (watching and escapes):
             # every candidate failed: those warm-started are solved again from their references,
