@@ -173,7 +173,7 @@ class HomotopyGame:
             "has_previous": (1,), "previous_class": (P, C), "previous_free": (1,),
             # deadlock watch on the free candidate: where the players were, how long each has
             # stood still short of its goal, how long the free candidate stays out, and whether
-            # it was applied as a candidate at the last tick
+            # it was applied as a candidate at the last tick, and the players it caught standing
             "last_positions": (P, 2), "stalled_for": (P,), "free_blocked": (1,), "watch_valid": (1,),
             "free_applied": (1,), "goal_turn_for": (P,), "caught": (P,),
             # homotopy.roundabout: its centre, the players still circulating, how long it has run
