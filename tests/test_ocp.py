@@ -99,15 +99,15 @@ def test_a_pair_under_the_margin_that_cannot_back_off_is_asked_to_hold_it():
     lim, dt, T = LimitsConfig(), 0.1, 40
     x0 = np.array([[0.0, 0.0, 0.0], [0.95, 0.0, np.pi], [0.0, 3.0, 0.0]])  # R1, R2 head-on
     pairs = [(0, 1), (0, 2)]
-    hold, far = coupling_margins(x0, pairs, 1.0, recovery_ramps("unicycle", lim, dt, T))
+    hold, far = coupling_margins(x0, pairs, 1.0, recovery_ramps("unicycle", lim, dt, T), T)
     turn = int(np.ceil(np.pi / 2 / (lim.omega_max * dt)))
     assert np.all(hold[:turn] <= 0.95) and np.all(hold >= 0.95 - 1e-3) and np.all(far == 1.0)
-    before, _ = coupling_margins(x0, pairs, 1.0, recovery_ramps("top-speed", lim, dt, T))
+    before, _ = coupling_margins(x0, pairs, 1.0, recovery_ramps("top-speed", lim, dt, T), T)
     np.testing.assert_allclose(before, np.minimum(1.0, 0.95 - 0.02 + lim.v_max * dt * np.arange(1, T + 1)))
     # a robot between two, facing one with the other behind it, both facing it: every pair
     # holds (none is asked to separate by the middle one closing in on the other)
     line = np.array([[-0.9, 0.0, 0.0], [0.0, 0.0, np.pi], [0.9, 0.0, np.pi]])
-    for margin in coupling_margins(line, [(0, 1), (0, 2), (1, 2)], 1.0, recovery_ramps("unicycle", lim, dt, T)):
+    for margin in coupling_margins(line, [(0, 1), (0, 2), (1, 2)], 1.0, recovery_ramps("unicycle", lim, dt, T), T):
         assert np.all(margin[:turn] <= 0.9 + 1e-12) or np.all(margin == 1.0)
 
 

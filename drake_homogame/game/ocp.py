@@ -156,7 +156,7 @@ def separation_gain(heading: np.ndarray, away: np.ndarray, limits, dt: float, T:
     (forward at v_max, or backward at -v_min) only while that gains ground; the heading of
     step s is taken at its middle (``dynamics.unicycle_step``'s arc). Facing away it is
     v_max dt k; facing the other way with v_min = 0, nothing until it has turned past 90 deg."""
-    alpha = np.abs(np.angle(np.exp(1j * (np.arctan2(away[..., 1], away[..., 0]) - heading))))
+    alpha = np.abs(wrap_angle(np.arctan2(away[..., 1], away[..., 0]) - heading))
     turned = max(min(limits.omega_max, -limits.omega_min), 0.0) * dt * (np.arange(T) + 0.5)
     ahead = np.cos(np.maximum(alpha[..., None] - turned, 0.0)).clip(0.0)
     behind = np.cos(np.maximum(np.pi - alpha[..., None] - turned, 0.0)).clip(0.0)
@@ -180,7 +180,7 @@ def _recovered(distance: np.ndarray, gain: np.ndarray) -> np.ndarray:
     return distance + np.maximum(gain - RECOVERY_SLACK, -STANDING_TOLERANCE)
 
 
-def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp) -> list:
+def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp, horizon: int) -> list:
     """Per pair, the margin at k = 1..T: ``full_margin``, or, for a pair already closer,
     ramping back from the current distance d_0 by what the less able of the two could gain
     alone moving away from the other (``recovery_ramps``): min(full, d_0 + max(ramp_k - 0.02,
@@ -195,7 +195,7 @@ def coupling_margins(x_init: np.ndarray, pairs, full_margin: float, ramp) -> lis
         e = x_init[i, :2] - x_init[j, :2]
         d0 = float(np.hypot(*e))
         if d0 >= full_margin:
-            out.append(np.full(len(ramp(0.0, e)), full_margin))
+            out.append(np.full(horizon, full_margin))
             continue
         e = e / d0 if d0 > 0 else np.array([1.0, 0.0])
         gain = np.minimum(ramp(x_init[i, 2], e), ramp(x_init[j, 2], -e))
@@ -485,7 +485,7 @@ class PotentialGameOcp:
             self._tracking[i].evaluator().UpdateCoefficients(
                 np.diag(diag), (-2.0 * wk * r).reshape(-1), float(np.sum(wk * r * r)), True)
         self._tau[:] = references[:, 1:, :]
-        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp)
+        margins = coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp, T)
         for n, margin in enumerate(margins):
             if self.coupling == "distance":
                 self._pair_bindings[n].evaluator().set_bounds(margin ** 2, np.full(T, np.inf))

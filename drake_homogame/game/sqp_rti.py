@@ -381,7 +381,7 @@ class SqpRtiOcp:
         references = np.asarray(references, float)
         Xb, Ub = np.array(initial_states, float), np.array(initial_commands, float)
         Xb[:, 0] = x_init
-        margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp))
+        margins = np.array(coupling_margins(x_init, self.pairs, self._full_margin, self._pair_ramp, self.horizon))
         self._obs = None
         if self.obstacle_rows:
             self._obs = np.asarray(obstacles, float)
