@@ -217,6 +217,16 @@ class HomotopyConfig:
     still for ``stall_time`` seconds under it with a plan that keeps it standing (twice as
     long with a plan that drives on), it stays out for as long again.
 
+    ``conflict_delay`` (ours, with ``arrival``): the estimate past the horizon also counts
+    the crossings of the candidate's continuations (``homotopy_game.conflict_delay``: per
+    pair that would come closer than beta_o r_o, the time one of the two needs to let the
+    other by) where they link ``conflict_min`` robots or more. Without it straight lines
+    that all cross in the middle just past the horizon score as free flow, and at N = 10 the
+    free candidate led run after run into the jam (issue 17). A crossing of two or three is
+    the game's to resolve: counting every crossing, classes won at N = 3 on crossings the
+    free candidate gets through in a second (Table I +2.05 % against the baseline, 100
+    seeds; at N = 4 -1.6 %, at N = 5 -3.9 % on 26 seeds).
+
     ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
     agents, by which a homotopy candidate must beat the free candidate to replace it (once;
     back to the free candidate costs ``lambda_time``). The estimate past the horizon is free
@@ -256,6 +266,8 @@ class HomotopyConfig:
     lambda_time: float = 0.5
     lambda_enter: float = 2.0
     free_candidate: bool = True
+    conflict_delay: bool = True
+    conflict_min: int = 4
     stall_time: float = 2.0
     retry_failed: bool = True
     goal_turn: bool = True
@@ -649,6 +661,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     _require_positive(hom.roundabout_time, "homotopy.roundabout_time")
     if hom.roundabout_min < 2:
         raise ScenarioError(f"homotopy.roundabout_min: must be 2 or more, got {hom.roundabout_min}")
+    if hom.conflict_min < 2:
+        raise ScenarioError(f"homotopy.conflict_min: must be 2 or more, got {hom.conflict_min}")
     for field in ("lambda_pen", "lambda_time", "lambda_enter"):
         if getattr(hom, field) < 0:
             raise ScenarioError(f"homotopy.{field}: must be non-negative, got {getattr(hom, field)}")

@@ -704,6 +704,7 @@ ABLATION_VARIANTS = (  # (label, controller, overrides)
     ("ours without the NH-ORCA escape", "homotopy", ("game.fallback=brake",)),
     ("ours without the roundabout", "homotopy", ("homotopy.roundabout=false",)),
     ("ours with the top-speed recovery ramp", "homotopy", ("game.recovery_ramp=top-speed",)),
+    ("ours without the conflict delay", "homotopy", ("homotopy.conflict_delay=false",)),
     ("ours", "homotopy", ()),
 )
 

@@ -13,7 +13,7 @@ from drake_homogame.game.homotopy_game import HomotopyGame
 from drake_homogame.game.ocp import agent_cost, homotopy_constraint_values, potential
 from drake_homogame.homotopy import homotopy_plan, winding_codes
 from drake_homogame.metrics import compute_metrics
-from drake_homogame.references import path_progress, points_at_arc_length, arc_lengths
+from drake_homogame.references import path_progress, points_at_arc_length, arc_lengths, time_indexed_reference
 
 from test_diagram import DIAGRAMS
 
@@ -243,7 +243,7 @@ def test_a_candidate_left_unsolved_could_not_have_won(crossing):
     penalty plus arrival bound along its own paths is at least the best score: solved alone,
     every skipped candidate scores no better than the one applied."""
     from drake_homogame.game.homotopy_game import (INTRUSION_SECONDS, SKIPPED, arrival_times,
-                                                   solve_candidate)
+                                                   conflict_delay, solve_candidate)
 
     c, checked = crossing.control, 0
     for fraction in (0.0, 0.2, 0.3):
@@ -262,9 +262,48 @@ def test_a_candidate_left_unsolved_could_not_have_won(crossing):
                 checked += 1
                 score = (np.sum(arrival_times(sol.states, paths, game.goals, c,
                                               crossing.simulation.goal_tolerance))
-                         + diag[f"penalty_{k}"] + INTRUSION_SECONDS * sol.intrusion)
+                         + diag[f"penalty_{k}"] + INTRUSION_SECONDS * sol.intrusion
+                         + conflict_delay(sol.states, paths, c, game.separation,
+                                          crossing.homotopy.conflict_min))
                 assert score >= best
     assert checked >= 1  # the rule did skip a candidate that can be solved
+
+
+def _along(points, control, steps):
+    """A plan (steps + 1, 3) that follows a path (points) at v_ref from its start."""
+    refs = time_indexed_reference(points, points[0], control.v_ref, control.dt, steps)
+    return np.column_stack([refs, np.zeros(len(refs))])
+
+
+def test_straight_lines_crossing_past_the_horizon_cost_the_wait_a_rotary_does_not(crossing):
+    """homotopy.conflict_delay: six robots heading for the opposite side of a circle. Their
+    plans keep apart within the horizon, but on straight lines all six are in the middle
+    together past it: each of the 15 pairs costs margin / v_ref. Passing round the middle
+    the same way, on a circle, they never come within the margin: no delay. Crossings that
+    link fewer than ``conflict_min`` robots are the game's: none either."""
+    from drake_homogame.game.homotopy_game import conflict_delay
+
+    c, T, margin, group = crossing.control, crossing.control.horizon, 1.0, crossing.homotopy.conflict_min
+    assert 3 <= group <= 6
+    angles = np.radians(np.arange(6) * 60.0)
+    unit = np.column_stack([np.cos(angles), np.sin(angles)])
+    starts, goals = 6.0 * unit, -6.0 * unit
+    straight = [np.array([s, g]) for s, g in zip(starts, goals)]
+    arc = np.linspace(0.0, np.pi, 30)
+    rotary = [np.vstack([s, 3.0 * np.column_stack([np.cos(a + arc), np.sin(a + arc)]), g])
+              for s, g, a in zip(starts, goals, angles)]
+
+    def delay(paths, min_group=group):
+        return conflict_delay(np.stack([_along(p, c, T) for p in paths]), paths, c, margin, min_group)
+
+    assert delay(straight) == pytest.approx(15 * margin / c.v_ref, rel=0.05)
+    assert delay(rotary) == 0.0
+    few = straight[:group - 1]  # fewer robots than conflict_min: the game's
+    assert delay(few) == 0.0
+    pairs = len(few) * (len(few) - 1) / 2
+    assert delay(few, min_group=2) == pytest.approx(pairs * margin / c.v_ref, rel=0.05)
+    late = [straight[0], np.array([[0.0, 12.0], [0.0, -6.0]])]  # the middle 18 s after the first
+    assert delay(late, min_group=2) == 0.0
 
 
 class _FailsUnlessFree:
@@ -489,15 +528,31 @@ def test_a_player_circulates_while_its_way_leads_through_the_jam_and_its_goal_is
     np.testing.assert_array_equal(game._across(x, np.zeros(2)), [True, False, False, False, True])
 
 
-def test_a_ring_jam_turns_into_a_roundabout_and_every_robot_arrives():
-    """Seven robots on a ring, each bound for the opposite side: they meet in the middle and
-    stand, no class is feasible and the free plan stands. homotopy.roundabout circulates
-    them counter-clockwise round the jam until each one's way leads outward: all arrive,
-    none collides. (Without it two of the seven are still short of their goals at 30 s,
-    and the other five take 21-27 s.)"""
+def test_a_ring_of_seven_passes_round_the_middle_instead_of_jamming_in_it():
+    """Seven robots on a ring, each bound for the opposite side. Their straight lines all
+    cross in the middle just past the horizon: with homotopy.conflict_delay the free
+    candidate's score counts those crossings, a joint class round the middle is taken before
+    they meet, and all arrive within 2 s of free flow (9.6 s), with no jam and no roundabout.
+    (Without it they meet in the middle and stand: the next test.)"""
     from drake_homogame.config import load_scenario_text
 
     metrics = compute_metrics(simulate(load_scenario_text(_ring(7, 2.4, 30.0))))
+    assert metrics["collisions"] == 0
+    assert all(a["reached"] and a["completion_time"] < 14.0 for a in metrics["agents"])
+    assert metrics["roundabout_ticks"] == 0
+
+
+def test_a_ring_jam_turns_into_a_roundabout_and_every_robot_arrives():
+    """The same seven robots with the crossings past the horizon left out of the score
+    (``homotopy.conflict_delay: false``): they meet in the middle and stand, no class is
+    feasible and the free plan stands. homotopy.roundabout circulates them
+    counter-clockwise round the jam until each one's way leads outward: all arrive, none
+    collides. (Without it two of the seven are still short of their goals at 30 s, and the
+    other five take 21-27 s.)"""
+    from drake_homogame.config import load_scenario_text
+
+    metrics = compute_metrics(simulate(load_scenario_text(
+        _ring(7, 2.4, 30.0) + "homotopy: {conflict_delay: false}\n")))
     assert metrics["collisions"] == 0
     assert all(a["reached"] for a in metrics["agents"])
     assert metrics["roundabout_ticks"] > 0

@@ -24,6 +24,8 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import connected_components
 
 from .. import interrupt
 from ..config import Scenario
@@ -81,6 +83,39 @@ def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_to
         else:
             out[i] = T * dt + max(path_left(points, X[-1, :2]), 0.0) / control.v_ref
     return out
+
+
+CONFLICT_STEP = 0.2  # s: sampling of the agents' continuations past the horizon (``conflict_delay``)
+CONFLICT_WINDOW = 20.0  # s past the horizon that the continuations are followed for
+
+
+def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group: int) -> float:
+    """Seconds, summed over the pairs of agents, that the crossings of a candidate's
+    continuations past the horizon are estimated to cost (``homotopy.conflict_delay``): each
+    agent continues from its plan's end along the rest of its candidate path at v_ref (at
+    its goal once there, as in ``arrival_times``); a pair whose continuations come closer than
+    ``margin`` loses (margin - closest) / v_ref, the time one of the two needs to let the
+    other by, if the agents linked by such crossings number ``min_group`` or more (fewer are
+    left to the game, which resolves a crossing of two or three within the horizon). The
+    plan itself keeps the margin, its continuation does not: without this, straight lines
+    that all cross in the middle a few seconds past the horizon score as free flow, and a
+    joint class that passes round them as a detour."""
+    N = len(states)
+    if N < min_group:
+        return 0.0
+    n = int(round(CONFLICT_WINDOW / CONFLICT_STEP))
+    c = np.stack([time_indexed_reference(points, X[-1, :2], control.v_ref, CONFLICT_STEP, n)
+                  for X, points in zip(states, paths)])
+    i, j = np.triu_indices(N, 1)
+    short = margin - np.linalg.norm(c[i] - c[j], axis=-1).min(axis=1)
+    crossing = short > 0.0
+    if np.count_nonzero(crossing) < min_group - 1:
+        return 0.0
+    links = sparse.coo_matrix((np.ones(crossing.sum()), (i[crossing], j[crossing])), shape=(N, N))
+    _, group = connected_components(links, directed=False)
+    size = np.bincount(group)[group]
+    counted = crossing & (size[i] >= min_group)
+    return float(np.sum(short[counted])) / control.v_ref
 
 
 def arrival_lower_bound(x: np.ndarray, paths, goals: np.ndarray, control, limits,
@@ -512,6 +547,9 @@ class HomotopyGame:
             if by_arrival:  # keeping clear of the predicted agents first (the soft rows' intrusion)
                 value = (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol)))
                          + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
+                if s.homotopy.conflict_delay:
+                    value += conflict_delay(sol.states, paths[k], s.control, self.separation,
+                                            s.homotopy.conflict_min)
             else:
                 value = sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
             scored[k] = (sol, value)
