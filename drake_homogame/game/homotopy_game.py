@@ -538,7 +538,8 @@ class HomotopyGame:
 
         def score(k, sol) -> float:
             """The selection score: Phi_h + lambda (the paper), or the summed arrival times +
-            lambda; the free candidate's penalty from the class its solution realizes."""
+            lambda (+ ``conflict_delay`` with homotopy.conflict_delay); the free candidate's
+            penalty from the class its solution realizes."""
             if k in scored and scored[k][0] is sol:
                 return scored[k][1]
             if classes[k] is None:
