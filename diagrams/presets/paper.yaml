@@ -8,9 +8,10 @@
 # nothing about it; ours takes NH-ORCA's step instead). A robot standing short of its goal,
 # facing away, stays there (ours turns it toward the goal). Nothing past the horizon counts
 # (ours: the crossings of four or more robots; it only acts with arrival selection). Every
-# other agent has an entry in every H-signature (ours: the 7 nearest, which is all of them up to N = 8). A pair already
-# closer than its margin is asked to get back at top speed whatever its headings (the paper
-# says nothing about it; ours asks what the unicycles can make up).
+# other agent has an entry in every H-signature (ours: the 7 nearest, which is all of them
+# up to N = 8). A pair already closer than its margin is asked to get back at top speed
+# whatever its headings (the paper says nothing about it; ours asks what the unicycles can
+# make up).
 planner: {others: snapshot, neighbours: 20}
 homotopy: {selection: potential, free_candidate: false, goal_turn: false, conflict_delay: false}
 prediction: {mode: player}
