@@ -238,15 +238,20 @@ def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_bas
     assert base_stub.calls == ["warm", "references"] and diag["solved"] == 1.0
 
 
-def test_a_candidate_left_unsolved_could_not_have_won(crossing):
+@pytest.mark.parametrize("robots", [3, 6])
+def test_a_candidate_left_unsolved_could_not_have_won(crossing, robots):
     """Our selection solves the free candidate first and skips a Pi_top candidate whose
     penalty plus arrival bound along its own paths is at least the best score: solved alone,
-    every skipped candidate scores no better than the one applied."""
+    every skipped candidate scores no better than the one applied, also with six robots,
+    where the crossings past the horizon count in the score (``conflict_delay``)."""
+    from drake_homogame.config import load_scenario_text
     from drake_homogame.game.homotopy_game import (INTRUSION_SECONDS, SKIPPED, arrival_times,
                                                    conflict_delay, solve_candidate)
 
+    if robots > 3:  # six on a ring, bound for the opposite side: their straight lines meet
+        crossing = load_scenario_text(_ring(robots, 3.0, 30.0))
     c, checked = crossing.control, 0
-    for fraction in (0.0, 0.2, 0.3):
+    for fraction in ((0.0, 0.2, 0.3) if robots == 3 else (0.1, 0.2)):
         x, goals = _mid_crossing(crossing, fraction)
         plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
         game = HomotopyGame(crossing)
