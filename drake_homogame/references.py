@@ -50,5 +50,7 @@ def points_at_arc_length(path: np.ndarray, s_query: np.ndarray, s: np.ndarray | 
 def time_indexed_reference(path: np.ndarray, position: np.ndarray, v_ref: float,
                            dt: float, horizon: int) -> np.ndarray:
     """References tau_0..tau_T (T+1, 2) from the agent's progress along ``path``."""
-    s0 = path_progress(path, np.asarray(position, dtype=float)[:2])
-    return points_at_arc_length(path, s0 + v_ref * dt * np.arange(horizon + 1))
+    path = np.asarray(path, dtype=float)
+    s = arc_lengths(path)
+    s0 = path_progress(path, np.asarray(position, dtype=float)[:2], s)
+    return points_at_arc_length(path, s0 + v_ref * dt * np.arange(horizon + 1), s)
