@@ -15,7 +15,7 @@ def arc_lengths(path: np.ndarray) -> np.ndarray:
     path = np.asarray(path, dtype=float)
     d = path[1:] - path[:-1]
     out = np.zeros(len(path))
-    np.cumsum(np.hypot(d[:, 0], d[:, 1]), out=out[1:])
+    np.add.accumulate(np.hypot(d[:, 0], d[:, 1]), out=out[1:])  # np.cumsum, without its wrapper
     return out
 
 

@@ -42,6 +42,7 @@ sideways; the game's constraints, not the planner, keep the real separation.
 from __future__ import annotations
 
 import dataclasses as dc
+import functools
 import math
 from typing import Sequence
 
@@ -52,7 +53,7 @@ from ..config import PlannerConfig
 from ..references import arc_lengths, points_at_arc_length
 
 
-from .signatures import NAMES, segment_angles, swept_angles, winding_codes
+from .signatures import NAMES, segment_angles, straight_reference, swept_angles, winding_codes
 
 DENSE_STATES = 1 << 16  # the class search indexes its states directly up to this many (node, class) pairs
 NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to start or goal
@@ -90,10 +91,9 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Distance from each segment (..., 2) a -> b to each point c (n, 2): (..., n). Per
-    coordinate (contiguous arrays: the pairs x n edge test of step 8 is most of a graph)."""
-    shape = np.broadcast_shapes(a.shape, b.shape)[:-1] + (1,)
-    ax, ay = np.broadcast_to(a[..., 0], shape[:-1])[..., None], np.broadcast_to(a[..., 1], shape[:-1])[..., None]
+    """Distance from each segment (..., 2) a -> b (same shapes) to each point c (n, 2): (..., n).
+    Per coordinate (contiguous arrays: the pairs x n edge test of step 8 is most of a graph)."""
+    ax, ay = a[..., 0, None], a[..., 1, None]
     abx = (b[..., 0] - a[..., 0])[..., None]
     aby = (b[..., 1] - a[..., 1])[..., None]
     acx, acy = ax - c[:, 0], ay - c[:, 1]
@@ -107,6 +107,15 @@ def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     acy *= acy
     acx += acy
     return np.sqrt(acx, out=acx)
+
+
+@functools.lru_cache(maxsize=64)
+def _node_pairs(n: int) -> tuple:
+    """``np.triu_indices(n, 1)``, read-only, once per graph size (a graph's edge test)."""
+    u, v = np.triu_indices(n, 1)
+    u.setflags(write=False)
+    v.setflags(write=False)
+    return u, v
 
 
 def _segments_cross(a, b, c, d) -> np.ndarray:
@@ -141,22 +150,27 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     p_i = positions[i]
     centers = positions[others]
     r = params.clearance
-    radii = np.minimum(r, NEAR_SHRINK * np.minimum(np.linalg.norm(centers - p_i, axis=1),
-                                                   np.linalg.norm(centers - goal, axis=1)))
+    to_start, to_goal = centers - p_i, centers - goal
+    radii = np.minimum(r, NEAR_SHRINK * np.minimum(
+        np.sqrt(to_start[:, 0] * to_start[:, 0] + to_start[:, 1] * to_start[:, 1]),
+        np.sqrt(to_goal[:, 0] * to_goal[:, 0] + to_goal[:, 1] * to_goal[:, 1])))
+
+    cx, cy, reach2 = centers[:, 0], centers[:, 1], (radii - 1e-12) ** 2
 
     def clear(q):
         """Whether each point q (..., 2) is outside every disk."""
-        d = centers - q[..., None, :]
-        return np.all(d[..., 0] ** 2 + d[..., 1] ** 2 >= (radii - 1e-12) ** 2, axis=-1)
+        dx, dy = cx - q[..., 0, None], cy - q[..., 1, None]
+        return np.all(dx * dx + dy * dy >= reach2, axis=-1)
 
     # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
     # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
     # All 4 (N - 1) candidates at once, in the order j, (Q, G), (L, R).
-    origin = np.tile(np.array([p_i, goal]), (len(others), 1))            # (2(N-1), 2)
     pj = np.repeat(centers, 2, axis=0)
-    d = pj - origin
+    d = np.empty_like(pj)                                                # (2(N-1), 2)
+    d[0::2], d[1::2] = to_start, to_goal
     d = d / np.maximum(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), 1e-12)[:, None]
-    perp = np.stack([-d[:, 1], d[:, 0]], axis=1)
+    perp = np.empty_like(d)
+    perp[:, 0], perp[:, 1] = -d[:, 1], d[:, 0]
     offset = np.array([1.0, -1.0]) * params.node_offset
     cand = (pj[:, None, :] + offset[None, :, None] * perp[:, None, :]).reshape(-1, 2)
     is_clear = clear(cand)
@@ -197,7 +211,7 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
 
     # The edge test is symmetric: each pair u < v once, the crossing test only where the
     # disks are cleared.
-    u, v = np.triu_indices(len(nodes), 1)
+    u, v = _node_pairs(len(nodes))
     a, b = nodes[u], nodes[v]
     ok = np.all(_segment_point_distance(a, b, centers) >= radii - 1e-9, axis=-1)
     if composite:
@@ -265,43 +279,41 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
         keys = None
         dist = np.full(V * C, np.inf)
         dist[zero] = 0.0
-        pred = np.full((V * C, 2), -1, dtype=np.int64)
+        pred_u, pred_c = np.empty(V * C, np.int64), np.empty(V * C, np.int64)  # read once reached
     else:
         keys = np.array([zero], dtype=np.int64)
         dist = np.zeros(1)
-        pred = np.full((1, 2), -1, dtype=np.int64)
+        pred_u, pred_c = np.full(1, -1, dtype=np.int64), np.full(1, -1, dtype=np.int64)
     us, cs, ds = np.zeros(1, np.int64), np.array([zero], np.int64), np.zeros(1)   # the frontier
     expanded = transitions = 0
     for _ in range(max_edges):
         if us.size == 0:
             break
         expanded += us.size
-        out_edges = edges[us]
-        vs = np.nonzero(out_edges.any(axis=0))[0]
-        # Candidate transitions (state, v): shape (F, len(vs)).
-        f_idx, v_idx = np.nonzero(out_edges[:, vs])
-        new_digits = digits(cs[f_idx]) + tri[us[f_idx], vs[v_idx]]
-        within = np.all(np.abs(new_digits) <= 1, axis=-1)
-        f_idx, v_idx = f_idx[within], v_idx[within]
+        # Candidate transitions (frontier state, v) along its out-edges, state by state.
+        f_idx, target_v = np.nonzero(edges[us])
+        source_u = us[f_idx]
+        within = np.all(np.abs(digits(cs[f_idx]) + tri[source_u, target_v]) <= 1, axis=-1)
+        f_idx, target_v, source_u = f_idx[within], target_v[within], source_u[within]
         transitions += f_idx.size
         if f_idx.size == 0:
             break
-        target_v = vs[v_idx]
-        target_c = cs[f_idx] + step_c[us[f_idx], target_v]
-        cand = ds[f_idx] + seg_len[us[f_idx], target_v]
+        target_c = cs[f_idx] + step_c[source_u, target_v]
+        cand = ds[f_idx] + seg_len[source_u, target_v]
         # Per target state, the cheapest transition (ties: the first); states in key order.
         key = target_v * C + target_c
         order = np.lexsort((cand, key))
         sorted_key = key[order]
-        first = np.ones(len(order), bool)
-        first[1:] = sorted_key[1:] != sorted_key[:-1]
+        first = np.empty(len(order), bool)
+        first[0] = True
+        np.not_equal(sorted_key[1:], sorted_key[:-1], out=first[1:])
         best = order[first]
         tk, tv, tc, tl, src = key[best], target_v[best], target_c[best], cand[best], f_idx[best]
-        src_state = np.stack([us[src], cs[src]], axis=1)
         if dense:
             better = tl < dist[tk] - 1e-12
-            dist[tk[better]] = tl[better]
-            pred[tk[better]] = src_state[better]
+            at, src = tk[better], src[better]
+            dist[at] = tl[better]
+            pred_u[at], pred_c[at] = us[src], cs[src]
         else:
             at = np.searchsorted(keys, tk)
             found = at < len(keys)
@@ -311,11 +323,12 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
             better = tl < old - 1e-12
             update = better & found
             dist[at[update]] = tl[update]
-            pred[at[update]] = src_state[update]
+            pred_u[at[update]], pred_c[at[update]] = us[src[update]], cs[src[update]]
             new = better & ~found
             keys = np.insert(keys, at[new], tk[new])
             dist = np.insert(dist, at[new], tl[new])
-            pred = np.insert(pred, at[new], src_state[new], axis=0)
+            pred_u = np.insert(pred_u, at[new], us[src[new]])
+            pred_c = np.insert(pred_c, at[new], cs[src[new]])
         go_on = better & (tv != 1)  # the goal is not expanded further
         us, cs, ds = tv[go_on], tc[go_on], tl[go_on]
     if work is not None:
@@ -325,26 +338,39 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
 
     out = {}
     if dense:
-        keys = np.flatnonzero(np.isfinite(dist))
-    lo, hi = np.searchsorted(keys, [C, 2 * C])
-    for c in keys[lo:hi] - C:   # the goal's states, in class order
-        path, v, cc = [1], 1, int(c)
+        goal_classes = np.flatnonzero(np.isfinite(dist[C:2 * C]))
+    else:
+        lo, hi = np.searchsorted(keys, [C, 2 * C])
+        goal_classes = keys[lo:hi] - C
+    for c in goal_classes.tolist():   # the goal's states, in class order
+        path, v, cc = [1], 1, c
         while v != 0:
             k = v * C + cc
-            v, cc = (int(x) for x in pred[k if dense else np.searchsorted(keys, k)])
+            k = k if dense else int(np.searchsorted(keys, k))
+            v, cc = int(pred_u[k]), int(pred_c[k])
             path.append(v)
-        out[tuple(int(d) for d in digits(np.array([c]))[0])] = path[::-1]
+        out[tuple(c // 3 ** k % 3 - 1 for k in range(m))] = path[::-1]
     return out
+
+
+def _grid(stop: float, num: int) -> np.ndarray:
+    """``np.linspace(0.0, stop, num)``, the same floats, without its generic set-up (two per
+    smoothed path)."""
+    if not (stop > 0.0 and num >= 2):
+        return np.linspace(0.0, stop, num)
+    y = np.arange(num, dtype=float)
+    y *= stop / (num - 1)
+    y[-1] = stop
+    return y
 
 
 def _discretize(curve: np.ndarray, step: float) -> np.ndarray:
     """Points every ``step`` of arc length along a dense curve, ending exactly at its end."""
     s = arc_lengths(curve)
     samples = np.arange(0.0, s[-1], step)
-    pts = points_at_arc_length(curve, samples, s)
     if s[-1] - samples[-1] > 1e-9:
-        pts = np.vstack([pts, curve[-1]])
-    return pts
+        samples = np.concatenate((samples, s[-1:]))  # np.interp gives the end point itself
+    return points_at_arc_length(curve, samples, s)
 
 
 def _spline_fits(polyline: np.ndarray, params: PlannerConfig, step: float):
@@ -352,10 +378,10 @@ def _spline_fits(polyline: np.ndarray, params: PlannerConfig, step: float):
     None if degenerate. The dense samples the fits share are computed once."""
     s = arc_lengths(polyline)
     length = s[-1]
-    dense = points_at_arc_length(polyline, np.linspace(0.0, length, max(8, int(length / 0.25) + 1)), s)
+    dense = points_at_arc_length(polyline, _grid(length, max(8, int(length / 0.25) + 1)), s)
     w = np.ones(len(dense))
     w[0] = w[-1] = 1e3
-    u = np.linspace(0.0, 1.0, int(2 * length / step) + 2)
+    u = _grid(1.0, int(2 * length / step) + 2)
 
     def fit(sigma):
         try:
@@ -408,10 +434,12 @@ def _spacing_ok(pts: np.ndarray, step: float, rtol: float = 0.01) -> bool:
 
 def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.ndarray,
                           radii: np.ndarray, params: PlannerConfig, step: float,
-                          class_centers: np.ndarray | None = None) -> np.ndarray:
+                          class_centers: np.ndarray | None = None,
+                          reference: tuple | None = None) -> np.ndarray:
     """Algorithm 1 steps 13-14: smooth, then discretize at v_ref * dt.
 
-    ``codes`` are the class w.r.t. ``class_centers`` (the neighbourhood; default every disk).
+    ``codes`` are the class w.r.t. ``class_centers`` (the neighbourhood; default every disk;
+    ``reference``: their ``straight_reference`` for the polyline's ends, if the caller has it).
     A smoothed path is kept only if it clears every disk, keeps the class, and has no turn so
     tight that consecutive points come closer than ``step`` by more than 1 %; otherwise the
     spline is tried smoother (tight turns) and less smooth (cut corners), and in the end the
@@ -422,6 +450,10 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
     sigma = params.spline_smoothing
     if len(polyline) > 2 and sigma > 0.0:
         fit = _spline_fits(polyline, params, step)
+        classed = centers if class_centers is None else class_centers
+        end = polyline[-1].tolist()  # a fit starts at polyline[0] and ends at `end` or a sample
+        if reference is None and len(centers):
+            reference = straight_reference(polyline[0], polyline[-1], classed)
         order = SMOOTHER_FIRST
         for n in range(len(order)):
             pts = fit(sigma * order[n])
@@ -430,10 +462,10 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
             if not _spacing_ok(pts, step):  # the cheapest test first (all three must pass)
                 continue
             if len(centers):
-                gap = pts[:, None, :] - centers[None]
-                d = np.sqrt(gap[..., 0] * gap[..., 0] + gap[..., 1] * gap[..., 1])
-                classed = centers if class_centers is None else class_centers
-                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(pts, classed), codes)):
+                gx, gy = pts[:, 0, None] - centers[:, 0], pts[:, 1, None] - centers[:, 1]
+                d = np.sqrt(gx * gx + gy * gy)
+                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(
+                        pts, classed, reference=reference if pts[-1].tolist() == end else None), codes)):
                     if n == 0:
                         order = LESS_SMOOTH_FIRST
                     continue
@@ -459,12 +491,13 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
     centers = positions[list(others)]
     class_centers = positions[list(local)]
     classes = {}
+    reference = straight_reference(positions[i], goal, class_centers)  # every path's ends
     for _, node_ids in _class_search(graph, class_centers, params.max_path_edges, work).items():
         polyline = graph.nodes[node_ids]
         swept = swept_angles(polyline, class_centers)
         if np.any(np.abs(swept) >= 2 * np.pi - 1e-9):
             continue  # a full loop around an obstacle: never a sensible strategy
-        codes = winding_codes(polyline, class_centers, swept) if len(local) else np.zeros(0, int)
+        codes = winding_codes(polyline, class_centers, swept, reference) if len(local) else np.zeros(0, int)
         key = tuple(int(c) for c in codes)
         if key not in classes:  # two search classes can meet under the on-segment rule
             classes[key] = (polyline, codes, float(arc_lengths(polyline)[-1]))
@@ -474,7 +507,8 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
         for key, (polyline, codes, length) in classes.items():
             if length > limit + 1e-9:
                 continue  # a detour: dropped before the (costly) smoothing
-            pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step, class_centers)
+            pts = smooth_and_discretize(polyline, codes, centers, graph.radii, params, step, class_centers,
+                                        reference)
             seg = float(arc_lengths(pts)[-1])
             paths.append(HomotopyPath(i, local, key, _readonly(pts), _readonly(polyline), seg))
     else:

@@ -85,8 +85,9 @@ def path_features(resampled: np.ndarray) -> tuple[float, float]:
     if len(moving) < 2:
         return float(lengths.sum()), 0.0
     heading = np.arctan2(moving[:, 1], moving[:, 0])
-    turn = np.arctan2(np.sin(np.diff(heading)), np.cos(np.diff(heading)))
-    return float(lengths.sum()), float(np.sum(turn ** 2))
+    change = heading[1:] - heading[:-1]
+    turn = np.arctan2(np.sin(change), np.cos(change))
+    return float(lengths.sum()), float((turn * turn).sum())
 
 
 def _pack_bits(close: np.ndarray) -> np.ndarray:

@@ -17,6 +17,8 @@ no path at all and there is no ``S``: the entry is the side on which the path pa
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 CW, S, CCW = -1, 0, 1
@@ -39,34 +41,49 @@ def segment_angles(a: np.ndarray, b: np.ndarray, centers: np.ndarray) -> np.ndar
 
 
 def swept_angles(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
-    """Total signed angle swept by a polyline (M, 2) around each center (n_centers,)."""
-    return segment_angles(path[:-1], path[1:], centers).sum(axis=0)
+    """Total signed angle swept by a polyline (M, 2) around each center (n_centers,): the
+    ``segment_angles`` of its segments, each vertex's offset from the centers taken once."""
+    x, y = path[:, 0, None] - centers[:, 0], path[:, 1, None] - centers[:, 1]
+    ax, ay, bx, by = x[:-1], y[:-1], x[1:], y[1:]
+    return np.arctan2(ax * by - ay * bx, ax * bx + ay * by).sum(axis=0)
 
 
 def on_segment(s: np.ndarray, g: np.ndarray, centers: np.ndarray, tol: float = ON_SEGMENT_TOL) -> np.ndarray:
-    """Whether each center lies on the segment s -> g."""
-    d = g - s
-    length2 = max(float(d @ d), 1e-300)
-    t = np.minimum(np.maximum((centers - s) @ d / length2, 0.0), 1.0)
-    gap = s + t[:, None] * d - centers
-    return np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1]) <= tol
+    """Whether each center lies on the segment s -> g (plain floats: a few centers per call)."""
+    sx, sy = float(s[0]), float(s[1])
+    dx, dy = float(g[0]) - sx, float(g[1]) - sy
+    length2 = max(dx * dx + dy * dy, 1e-300)
+    out = []
+    for cx, cy in centers.tolist():
+        cx, cy = cx - sx, cy - sy
+        t = min(max((cx * dx + cy * dy) / length2, 0.0), 1.0)
+        out.append(math.hypot(t * dx - cx, t * dy - cy) <= tol)
+    return np.array(out, dtype=bool)
 
 
-def winding_codes(path: np.ndarray, centers: np.ndarray, swept: np.ndarray | None = None) -> np.ndarray:
+def straight_reference(s: np.ndarray, g: np.ndarray, centers: np.ndarray) -> tuple:
+    """What ``winding_codes`` compares a path s -> g with: the swept angles of the straight
+    segment s -> g, and which centers lie on it (the same for every path of one agent)."""
+    return segment_angles(s, g, centers), on_segment(s, g, centers)
+
+
+def winding_codes(path: np.ndarray, centers: np.ndarray, swept: np.ndarray | None = None,
+                  reference: tuple | None = None) -> np.ndarray:
     """H-signature entries (CW = -1, S = 0, CCW = +1) of a polyline w.r.t. each center
-    (``swept``: its ``swept_angles`` if the caller has them)."""
+    (``swept``: its ``swept_angles``, ``reference``: the ``straight_reference`` of its two
+    ends, if the caller has them)."""
     path = np.asarray(path, dtype=float)
     centers = np.asarray(centers, dtype=float).reshape(-1, 2)
     swept = swept_angles(path, centers) if swept is None else swept
-    straight = segment_angles(path[0], path[-1], centers)
+    straight, degenerate = straight_reference(path[0], path[-1], centers) if reference is None else reference
     codes = np.rint((swept - straight) / (2.0 * np.pi)).astype(int)
-    return codes_with_on_segment_rule(codes, swept, on_segment(path[0], path[-1], centers))
+    return codes_with_on_segment_rule(codes, swept, degenerate)
 
 
 def codes_with_on_segment_rule(codes: np.ndarray, swept: np.ndarray, degenerate: np.ndarray) -> np.ndarray:
     """Clip to {-1, 0, 1}; for centers on the straight segment, the side the path passes on."""
     codes = np.minimum(np.maximum(codes, -1), 1)
-    return np.where(degenerate, np.where(swept > 0, CCW, CW), codes)
+    return np.where(degenerate, np.where(swept > 0, CCW, CW), codes) if degenerate.any() else codes
 
 
 def h_signature(path: np.ndarray, others: dict) -> dict:
