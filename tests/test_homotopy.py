@@ -164,3 +164,23 @@ def test_paper_snapshot_reproduces_the_classes_of_the_published_planner():
         [((1, 0, 0, 0), 5.355), ((0, -1, -1, 0), 5.687), ((1, 0, 0, 1), 6.581)],
         [((1, 0, 0, 0), 6.197), ((0, -1, -1, -1), 6.767)]]
     assert [t.choice for t in plan.top] == [(1, 0, 0, 2, 0), (1, 0, 0, 1, 0), (1, 1, 0, 2, 0), (1, 0, 0, 0, 0)]
+
+
+def test_the_smoothing_grid_is_numpys_linspace_to_the_last_bit():
+    """``planner._grid`` replaces ``np.linspace(0, stop, num)`` in the smoothing (it must give
+    the same floats, or the paths change with the numpy version)."""
+    from drake_homogame.homotopy.planner import _grid
+    rng = np.random.default_rng(3)
+    for stop, num in zip(rng.uniform(1e-3, 40.0, 2000), rng.integers(2, 900, 2000)):
+        np.testing.assert_array_equal(_grid(float(stop), int(num)), np.linspace(0.0, float(stop), int(num)))
+    for stop, num in ((1.0, 2), (7.3, 235), (0.0, 5), (2.0, 1)):
+        np.testing.assert_array_equal(_grid(stop, num), np.linspace(0.0, stop, num))
+
+
+def test_a_goal_next_to_the_start_stays_the_paths_end():
+    """Start and goal 1.1e-9 apart (not yet 'at the goal') round to the same node: the graph
+    keeps both, so the path still ends at the goal."""
+    positions = np.array([[6e-10, 6e-10], [3.0, 1.0]])
+    goal = np.array([1.4e-9, 1.4e-9])
+    for path in plan_agent(0, positions, goal, P, STEP):
+        np.testing.assert_array_equal(path.points[-1], goal)

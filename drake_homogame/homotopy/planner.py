@@ -202,10 +202,11 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
         else:
             composite.add((min(j, k), max(j, k)))
     nodes = np.array(nodes)
-    # Duplicate alt nodes (from j's and k's side) add nothing: keep each first occurrence.
+    # Duplicate alt nodes (from j's and k's side) add nothing: keep each first occurrence
+    # (and the start and the goal, however close).
     seen, keep = set(), []
     for n, row in enumerate(map(tuple, np.round(nodes, 9).tolist())):
-        if row not in seen:
+        if row not in seen or n < 2:
             seen.add(row); keep.append(n)
     nodes, labels = nodes[keep], tuple(labels[n] for n in keep)
 
@@ -342,20 +343,21 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     else:
         lo, hi = np.searchsorted(keys, [C, 2 * C])
         goal_classes = keys[lo:hi] - C
-    for c in goal_classes.tolist():   # the goal's states, in class order
+    for c, code in zip(goal_classes.tolist(), digits(goal_classes).tolist()):  # in class order
         path, v, cc = [1], 1, c
         while v != 0:
             k = v * C + cc
             k = k if dense else int(np.searchsorted(keys, k))
             v, cc = int(pred_u[k]), int(pred_c[k])
             path.append(v)
-        out[tuple(c // 3 ** k % 3 - 1 for k in range(m))] = path[::-1]
+        out[tuple(code)] = path[::-1]
     return out
 
 
 def _grid(stop: float, num: int) -> np.ndarray:
-    """``np.linspace(0.0, stop, num)``, the same floats, without its generic set-up (two per
-    smoothed path)."""
+    """``np.linspace(0.0, stop, num)``, the same floats (numpy 2's linspace: arange times
+    stop / (num - 1), the last set to stop; a test checks it), without its generic set-up
+    (two per smoothed path)."""
     if not (stop > 0.0 and num >= 2):
         return np.linspace(0.0, stop, num)
     y = np.arange(num, dtype=float)
@@ -464,8 +466,9 @@ def smooth_and_discretize(polyline: np.ndarray, codes: np.ndarray, centers: np.n
             if len(centers):
                 gx, gy = pts[:, 0, None] - centers[:, 0], pts[:, 1, None] - centers[:, 1]
                 d = np.sqrt(gx * gx + gy * gy)
-                if not (np.all(d >= radii - 1e-9) and np.array_equal(winding_codes(
-                        pts, classed, reference=reference if pts[-1].tolist() == end else None), codes)):
+                ends_as_polyline = pts[-1].tolist() == end
+                if not (np.all(d >= radii - 1e-9) and np.array_equal(
+                        winding_codes(pts, classed, reference=reference if ends_as_polyline else None), codes)):
                     if n == 0:
                         order = LESS_SMOOTH_FIRST
                     continue
@@ -515,7 +518,7 @@ def plan_agent(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerC
         # Boxed in (composite obstacles all round): the straight line keeps the agent a player;
         # the game's constraints, not this path, decide what it can do.
         polyline = np.array([positions[i], goal])
-        codes = winding_codes(polyline, class_centers) if len(local) else np.zeros(0, int)
+        codes = winding_codes(polyline, class_centers, reference=reference) if len(local) else np.zeros(0, int)
         pts = _discretize(polyline, step)
         paths.append(HomotopyPath(i, local, tuple(int(c) for c in codes), _readonly(pts),
                                   _readonly(polyline), float(np.linalg.norm(goal - positions[i])),

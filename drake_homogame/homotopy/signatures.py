@@ -17,8 +17,6 @@ no path at all and there is no ``S``: the entry is the side on which the path pa
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 CW, S, CCW = -1, 0, 1
@@ -49,16 +47,12 @@ def swept_angles(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
 
 
 def on_segment(s: np.ndarray, g: np.ndarray, centers: np.ndarray, tol: float = ON_SEGMENT_TOL) -> np.ndarray:
-    """Whether each center lies on the segment s -> g (plain floats: a few centers per call)."""
-    sx, sy = float(s[0]), float(s[1])
-    dx, dy = float(g[0]) - sx, float(g[1]) - sy
-    length2 = max(dx * dx + dy * dy, 1e-300)
-    out = []
-    for cx, cy in centers.tolist():
-        cx, cy = cx - sx, cy - sy
-        t = min(max((cx * dx + cy * dy) / length2, 0.0), 1.0)
-        out.append(math.hypot(t * dx - cx, t * dy - cy) <= tol)
-    return np.array(out, dtype=bool)
+    """Whether each center lies on the segment s -> g."""
+    d = g - s
+    length2 = max(float(d @ d), 1e-300)
+    t = np.minimum(np.maximum((centers - s) @ d / length2, 0.0), 1.0)
+    gap = s + t[:, None] * d - centers
+    return np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1]) <= tol
 
 
 def straight_reference(s: np.ndarray, g: np.ndarray, centers: np.ndarray) -> tuple:
@@ -83,7 +77,7 @@ def winding_codes(path: np.ndarray, centers: np.ndarray, swept: np.ndarray | Non
 def codes_with_on_segment_rule(codes: np.ndarray, swept: np.ndarray, degenerate: np.ndarray) -> np.ndarray:
     """Clip to {-1, 0, 1}; for centers on the straight segment, the side the path passes on."""
     codes = np.minimum(np.maximum(codes, -1), 1)
-    return np.where(degenerate, np.where(swept > 0, CCW, CW), codes) if degenerate.any() else codes
+    return np.where(degenerate, np.where(swept > 0, CCW, CW), codes) if np.any(degenerate) else codes
 
 
 def h_signature(path: np.ndarray, others: dict) -> dict:
