@@ -227,6 +227,11 @@ class HomotopyConfig:
     free candidate gets through in a second (Table I +2.05 % against the baseline, 100
     seeds; at N = 4 -1.6 %, at N = 5 -3.9 % on 26 seeds).
 
+    ``solve_budget`` (ours; 0, the default: no cap): at most this many of Pi_top's
+    candidates solved a tick, besides the free candidate: the one of the class applied last
+    tick (if it is among them), then the others in the prefilter's order. A bound on the
+    tick (issue 17), not the method: the candidates left out are not compared.
+
     ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
     agents, by which a homotopy candidate must beat the free candidate to replace it (once;
     back to the free candidate costs ``lambda_time``). The estimate past the horizon is free
@@ -268,6 +273,7 @@ class HomotopyConfig:
     free_candidate: bool = True
     conflict_delay: bool = True
     conflict_min: int = 4
+    solve_budget: int = 0
     stall_time: float = 2.0
     retry_failed: bool = True
     goal_turn: bool = True
@@ -661,6 +667,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     _require_positive(hom.roundabout_time, "homotopy.roundabout_time")
     if hom.roundabout_min < 2:
         raise ScenarioError(f"homotopy.roundabout_min: must be 2 or more, got {hom.roundabout_min}")
+    if hom.solve_budget < 0:
+        raise ScenarioError(f"homotopy.solve_budget: must be 0 (no cap) or more, got {hom.solve_budget}")
     if hom.conflict_min < 2:
         raise ScenarioError(f"homotopy.conflict_min: must be 2 or more, got {hom.conflict_min}")
     for field in ("lambda_pen", "lambda_time", "lambda_enter"):

@@ -561,3 +561,26 @@ def test_a_ring_jam_turns_into_a_roundabout_and_every_robot_arrives():
     assert metrics["collisions"] == 0
     assert all(a["reached"] for a in metrics["agents"])
     assert metrics["roundabout_ticks"] > 0
+
+
+def test_a_solve_budget_solves_at_most_that_many_candidates_and_keeps_the_last_class():
+    """``homotopy.solve_budget``: besides the free candidate, at most B of Pi_top are solved,
+    the previous tick's class among them when Pi_top offers it."""
+    from drake_homogame.config import load_scenario_text
+    from drake_homogame.game.homotopy_game import SKIPPED
+
+    scenario = load_scenario_text(_ring(6, 3.0, 30.0))
+    scenario.homotopy.solve_budget = 1
+    c = scenario.control
+    x, goals = _mid_crossing(scenario, 0.2)
+    plan = homotopy_plan(x[:, :2], goals, scenario.planner, scenario.prefilter, c.v_ref * c.dt, c.dt)
+    game = HomotopyGame(scenario)
+    assert len(plan.top) > 1
+    classes = [game.candidate_class(t) for t in plan.top[:game.K]]
+    assert game._budgeted(classes, None) == [0]   # no previous class: the prefilter's best
+    _, _, diag = game.step(x, game.initial_memory(), plan)
+    assert diag["solved"] == 1.0
+    assert all(diag[f"status_{k}"] == SKIPPED for k in range(1, len(classes)))
+    assert game._budgeted(classes, classes[2]) == [2]   # the class applied last tick
+    scenario.homotopy.solve_budget = 2
+    assert game._budgeted(classes, classes[2]) == [0, 2]

@@ -464,6 +464,17 @@ class HomotopyGame:
         diag = {**unsolved, **self._unsolved(0.0, roundabout=True)}
         return self.roles.full_command(commands), memory, diag
 
+    def _budgeted(self, classes, previous_class) -> list:
+        """Pi_top's slots to solve this tick, in Pi_top's order: every one, or with
+        ``homotopy.solve_budget`` B > 0 at most B, the previous tick's class first."""
+        budget = self.scenario.homotopy.solve_budget
+        if budget <= 0 or len(classes) <= budget:
+            return list(range(len(classes)))
+        incumbent = [k for k, c in enumerate(classes) if previous_class is not None
+                     and all(same_class(a, b) for a, b in zip(c, previous_class))][:1]
+        rest = [k for k in range(len(classes)) if k not in incumbent]
+        return sorted(incumbent + rest[:budget - len(incumbent)])
+
     def _diagnostics(self, plan, game_ms: float, feasible: int, costs, penalties, statuses) -> dict:
         """A tick's planner and game timings and its candidates' scores (``diagnostic_fields``)."""
         S = self.slots
@@ -514,7 +525,8 @@ class HomotopyGame:
         lam = s.homotopy.lambda_time if by_arrival else s.homotopy.lambda_pen
         watch = self._watch(x, m)
         # solved in this order: the free candidate first (its score bounds the others'), then Pi_top
-        order = ([K] if self.free and watch["free_blocked"][0] <= 0 else []) + list(range(len(candidates)))
+        order = ([K] if self.free and watch["free_blocked"][0] <= 0 else []) + self._budgeted(
+            classes[:len(candidates)], previous_class)
         tasks = []
         for k in order:
             if classes[k] is not None:
@@ -603,6 +615,7 @@ class HomotopyGame:
                 if r.success or not np.all(np.isfinite(results[n].states)):
                     results[n] = r
         game_time = time.perf_counter() - start
+        statuses[[k for k in range(len(candidates)) if k not in order]] = SKIPPED  # homotopy.solve_budget
         for k, sol in zip(order, results):
             if sol is None:
                 statuses[k] = SKIPPED
