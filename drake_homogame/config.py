@@ -230,7 +230,9 @@ class HomotopyConfig:
     ``solve_budget`` (ours; 0, the default: no cap): at most this many of Pi_top's
     candidates solved a tick, besides the free candidate: the one of the class applied last
     tick (if it is among them), then the others in the prefilter's order. A bound on the
-    tick (issue 17), not the method: the candidates left out are not compared.
+    tick (issue 17), not the method: the candidates left out are not compared. With 2 the
+    game's tick halves at N = 10-16, but 4 of 50 stress runs at N = 10 time out (README,
+    Table II).
 
     ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
     agents, by which a homotopy candidate must beat the free candidate to replace it (once;
