@@ -231,8 +231,8 @@ class HomotopyConfig:
     candidates solved a tick, besides the free candidate: the one of the class applied last
     tick (if it is among them), then the others in the prefilter's order. A bound on the
     tick (issue 17), not the method: the candidates left out are not compared. With 2 the
-    game's tick halves at N = 10-16, but 4 of 50 stress runs at N = 10 time out (README,
-    Table II).
+    game's tick halves at N = 10-16, but 4 of 50 stress runs at N = 10 time out; with 3 it
+    is a fifth lower and 2 of 50 time out (README, Table II).
 
     ``lambda_enter`` (ours, with ``arrival``): seconds of estimated arrival, summed over the
     agents, by which a homotopy candidate must beat the free candidate to replace it (once;
