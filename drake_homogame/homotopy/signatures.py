@@ -26,6 +26,11 @@ CODES = {v: k for k, v in NAMES.items()}
 ON_SEGMENT_TOL = 1e-9
 
 
+def _offset_angles(ax, ay, bx, by) -> np.ndarray:
+    """Signed angle from offset (ax, ay) to offset (bx, by), both taken from one center."""
+    return np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+
+
 def segment_angles(a: np.ndarray, b: np.ndarray, centers: np.ndarray) -> np.ndarray:
     """Signed angle swept by segments a -> b as seen from each center: (..., n_centers).
 
@@ -33,17 +38,14 @@ def segment_angles(a: np.ndarray, b: np.ndarray, centers: np.ndarray) -> np.ndar
     arrays (the class search's V x V x m and every smoothed path's check).
     """
     cx, cy = centers[:, 0], centers[:, 1]
-    ax, ay = a[..., 0, None] - cx, a[..., 1, None] - cy
-    bx, by = b[..., 0, None] - cx, b[..., 1, None] - cy
-    return np.arctan2(ax * by - ay * bx, ax * bx + ay * by)
+    return _offset_angles(a[..., 0, None] - cx, a[..., 1, None] - cy, b[..., 0, None] - cx, b[..., 1, None] - cy)
 
 
 def swept_angles(path: np.ndarray, centers: np.ndarray) -> np.ndarray:
     """Total signed angle swept by a polyline (M, 2) around each center (n_centers,): the
     ``segment_angles`` of its segments, each vertex's offset from the centers taken once."""
     x, y = path[:, 0, None] - centers[:, 0], path[:, 1, None] - centers[:, 1]
-    ax, ay, bx, by = x[:-1], y[:-1], x[1:], y[1:]
-    return np.arctan2(ax * by - ay * bx, ax * bx + ay * by).sum(axis=0)
+    return _offset_angles(x[:-1], y[:-1], x[1:], y[1:]).sum(axis=0)
 
 
 def on_segment(s: np.ndarray, g: np.ndarray, centers: np.ndarray, tol: float = ON_SEGMENT_TOL) -> np.ndarray:
