@@ -399,7 +399,10 @@ class SafetyConfig:
     2 x robot_radius = 0.7 m) gets v = 0 at once, whatever the controller asks (it may turn).
     The same holds when the command, held for ``check_time`` seconds, would bring the robot
     closer than 2 x robot_radius + ``check_margin`` to an agent we don't command, predicted
-    at its estimated velocity, while closing in on it.
+    at its estimated velocity, while closing in on it. Such an agent ahead closer than
+    ``stop_distance`` stops the robot only if the command brings it closer than standing
+    still would (a robot may drive away from a walker who walks at it; in the diagram's
+    filter, which has the velocities; the fleet's last guard keeps the plain stop).
     """
 
     pose_timeout: float = 0.2

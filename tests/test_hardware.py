@@ -21,7 +21,8 @@ from drake_homogame.game.baseline import BaselineGame
 from drake_homogame.hardware.fleet import FleetError, JackalFleet
 from drake_homogame.hardware.messages import pose_from_transform, transform_message, yaw_from_quaternion
 from drake_homogame.hardware.rig import FakeJackalLab
-from drake_homogame.hardware.safety import CommandFilter, Fault, blocks_forward_motion, pose_fault
+from drake_homogame.hardware.safety import (CommandFilter, Fault, RobotSafetyFilter, blocks_forward_motion,
+                                            pose_fault)
 from drake_homogame.mcap_log import read_mcap
 from drake_homogame.metrics import compute_metrics
 from drake_homogame.systems import PotentialGameMpc
@@ -107,6 +108,27 @@ def test_proximity_stop_only_blocks_driving_towards_a_near_agent():
     assert not blocks_forward_motion(robot, np.array([[-0.5, 0.0, 0.0]]), 0.9)  # behind
     assert not blocks_forward_motion(robot, np.array([[1.2, 0.0, 0.0]]), 0.9)   # far enough
     assert not blocks_forward_motion(robot, np.zeros((0, 3)), 0.9)
+
+
+def test_a_robot_may_drive_away_from_a_walker_who_walks_at_it_but_not_into_one_who_stands():
+    """The proximity stop against an agent we don't command (issue 16): standing still, the
+    walker ahead-left walking across the robot's way would pass 0.47 m from it within the
+    check time; driving on and turning right keeps it farther, so the command goes through.
+    The same command towards a person standing ahead is stopped."""
+    def fresh():
+        f = RobotSafetyFilter(LimitsConfig(), SafetyConfig(), 0.1, collision_distance=0.7)
+        f.filter.previous = np.array([0.5, -0.5])  # already driving: no rate limit in the way
+        return f
+
+    robot, drive = np.array([0.0, 0.0, 0.0]), np.array([0.5, -0.5])
+    walker = (np.array([[0.15, 0.85]]), np.array([[0.0, -0.4]]))   # 0.86 m, ahead, walking at it
+    f = fresh()
+    assert np.allclose(f(drive, robot, np.zeros((0, 3)), walker), drive) and f.last_stop == ""
+    person = (np.array([[0.8, -0.2]]), np.zeros((1, 2)))            # 0.82 m ahead, standing
+    f = fresh()
+    assert f(drive, robot, np.zeros((0, 3)), person)[0] == 0.0 and f.last_stop == "proximity"
+    f = fresh()  # a robot (not predicted) ahead keeps the plain proximity stop
+    assert f(drive, robot, np.array([[0.15, 0.85, 0.0]]), None)[0] == 0.0
 
 
 def test_robot_facing_a_person_closer_than_stop_distance_gets_no_forward_speed(lab):

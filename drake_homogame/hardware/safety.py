@@ -87,11 +87,11 @@ def blocks_forward_motion(pose: np.ndarray, others: np.ndarray, stop_distance: f
 
 def drives_into_predicted(pose: np.ndarray, command: np.ndarray, others: np.ndarray,
                           velocities: np.ndarray, dt: float, check_time: float,
-                          min_distance: float) -> bool:
+                          min_distance) -> bool:
     """True when ``command`` held for ``check_time`` brings the robot closer than
-    ``min_distance`` to one of ``others`` (positions (M, 2) moving at ``velocities`` (M, 2):
-    agents we don't command, predicted at constant velocity) and closer than standing still
-    would: the motion, not the other agent, closes the gap."""
+    ``min_distance`` (a float, or (M,) per agent) to one of ``others`` (positions (M, 2) moving
+    at ``velocities`` (M, 2): agents we don't command, predicted at constant velocity) and
+    closer than standing still would: the motion, not the other agent, closes the gap."""
     if len(others) == 0:
         return False
     steps = max(1, int(round(check_time / dt)))
@@ -119,15 +119,24 @@ class RobotSafetyFilter:
 
     def __call__(self, command, pose: np.ndarray, others: np.ndarray,
                  predicted: tuple | None = None) -> np.ndarray:
-        """``others`` (M, >= 2): every other agent's pose; ``predicted``: (positions, velocities)
-        of the agents we don't command, or None (no such check)."""
+        """``others`` (M, >= 2): the other agents' poses, those in ``predicted`` left out;
+        ``predicted``: (positions, velocities) of the agents we don't command, or None (no
+        such check). One of those ahead closer than ``stop_distance`` stops forward motion
+        only if the motion brings the robot closer to it than standing still would
+        (``drives_into_predicted`` with no distance bound): a robot is let drive away from a
+        walker who walks at it (standing, it would be walked into)."""
         u = self.filter(command)
         self.last_stop = ""
         if u[0] != 0.0 and blocks_forward_motion(pose, others, self.safety.stop_distance):
             self.last_stop = "proximity"
-        elif u[0] != 0.0 and predicted is not None and drives_into_predicted(
-                pose, u, predicted[0], predicted[1], self.dt, self.safety.check_time, self.min_distance):
-            self.last_stop = "predicted"
+        elif u[0] != 0.0 and predicted is not None and len(predicted[0]):
+            positions = np.asarray(predicted[0], float)
+            delta = positions[:, :2] - pose[:2]
+            near_ahead = ((delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0)
+                          & (np.hypot(delta[:, 0], delta[:, 1]) < self.safety.stop_distance))
+            bound = np.where(near_ahead, np.inf, self.min_distance)
+            if drives_into_predicted(pose, u, positions, predicted[1], self.dt, self.safety.check_time, bound):
+                self.last_stop = "proximity" if near_ahead.any() else "predicted"
         if self.last_stop:
             u[0] = self.filter.previous[0] = 0.0
         return u

@@ -51,7 +51,7 @@ class SafetyFilter(LeafSystem):
         out = np.zeros((N, INPUT_SIZE))
         for n, f in zip(self._driven, self._filters):
             f.filter.previous = previous[n].copy()  # the rate limit's memory lives in the Context
-            others = np.delete(x, n, axis=0)
+            others = x[(np.arange(N) != n) & ~self._others]  # those we don't command: ``predicted``
             predicted = (x[self._others, :2], v[self._others]) if self._others.any() else None
             out[n] = f(commands[n], x[n], others, predicted)
             stops += (f.last_stop == "proximity", f.last_stop == "predicted")
