@@ -136,7 +136,9 @@ class GameConfig:
     control is applied only if the rest of that plan, rolled out from the current states,
     keeps every pair of game-driven agents within that of the game's separation (1 m; a pair
     already closer: no closer than now); otherwise ``fallback``: ``nh-orca`` (the default
-    since issue 16) applies NH-ORCA's step for the players (``orca`` settings), ``brake``
+    since issue 16) applies NH-ORCA's step for the players (``orca`` settings; a robot that
+    a walker would reach within ``min_distance`` in 2 s if it stood gets
+    ``mpc.clearance_escape`` instead), ``brake``
     (the paper preset's) brakes (``game/mpc.py``). With ``nh-orca``, while the homotopy
     game's deadlock watch keeps its free candidate out, no class is feasible and the free
     candidate's plan is the jam itself (its players short of their goals average under

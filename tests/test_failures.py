@@ -58,3 +58,25 @@ def test_a_failed_tick_replays_the_previous_plan_only_while_it_keeps_the_robots_
     # the driven robot standing in its way.
     other = fallback_tick(_head_on_plan(T, 0.5), limits, None, x, dt, 1.0, 0.1, driven=[True, False])
     assert other.fallback == "previous-plan"
+
+
+def test_the_fallback_escape_drives_a_threatened_robot_away_from_a_walker(crossing):
+    """mpc.clearance_escape: NH-ORCA's step turns the robot in place (v = 0) while a walker
+    ahead-left walks at it (standing, 0.1 m in 2 s). The escape instead picks the held
+    command that keeps the walker farthest away, and it keeps more than standing would. With
+    no walker coming, NH-ORCA's command stands."""
+    from drake_homogame.dynamics import rollout
+    from drake_homogame.game.mpc import ESCAPE_HORIZON, clearance_escape
+
+    limits, dt = crossing.limits, 0.1
+    robot, turn = np.array([0.0, 0.0, 0.0]), np.array([0.0, 0.5])
+    walker, walking = np.array([[0.5, 0.8]]), np.array([[-0.2, -0.35]])
+    u = clearance_escape(robot, turn, walker, walking, np.array([True]), limits, dt, 1.0)
+    steps = int(round(ESCAPE_HORIZON / dt))
+    t = dt * np.arange(steps + 1)
+    path = rollout(robot, np.tile(u, (steps, 1)), dt)[:, :2]
+    future = walker[0] + walking[0] * t[:, None]
+    assert u[0] > 0.0
+    assert np.linalg.norm(path - future, axis=1).min() > np.linalg.norm(future - robot[:2], axis=1).min() + 0.3
+    away = np.array([[0.5, 2.5]])  # 2.6 m off, walking at 0.4 m/s: no threat within the horizon
+    assert np.array_equal(clearance_escape(robot, turn, away, walking, np.array([True]), limits, dt, 1.0), turn)

@@ -146,6 +146,36 @@ def test_robot_facing_a_person_closer_than_stop_distance_gets_no_forward_speed(l
         assert any(r.v > 0.0 for r in rig.commands(R2_CMD))                   # R2 is clear
 
 
+def test_fleet_predicts_the_person_at_the_velocity_of_their_vicon_poses(lab):
+    """The fleet's last guard gets the diagram filter's prediction of the observed person:
+    their position and the velocity of their VICON poses (a person walking at 0.4 m/s, -80 deg),
+    and the robots' poses apart."""
+    from drake_homogame.config import ScriptedConfig
+
+    scenario, rig = lab
+    heading = math.radians(-80.0)
+    rig.inject_pose("H", [2.5, 2.5, heading])  # far from both robots: nothing stops them
+    rig.bodies["H"].script = ScriptedConfig(
+        waypoints=[[2.5 + 4 * math.cos(heading), 2.5 + 4 * math.sin(heading)]], speed=0.4)
+    seen = []
+
+    class Recording(RobotSafetyFilter):
+        def __call__(self, command, pose, others, predicted=None):
+            seen.append((others.copy(), predicted))
+            return super().__call__(command, pose, others, predicted)
+
+    with JackalFleet(scenario) as fleet:
+        fleet.agents["R1"].filter.__class__ = Recording
+        with Ticker(fleet, command=(0.2, 0.0)):
+            fleet.connect()
+            fleet.start()
+            time.sleep(1.5)
+    others, (positions, velocities) = seen[-1]
+    assert others.shape == (1, 3) and np.allclose(others[0, :2], rig.pose("R2")[:2], atol=0.1)
+    assert np.allclose(positions[0], rig.pose("H")[:2], atol=0.1)
+    assert np.allclose(velocities[0], 0.4 * np.array([math.cos(heading), math.sin(heading)]), atol=0.08)
+
+
 def test_plant_section_errors_name_the_field():
     base = LAB.read_text()
     with pytest.raises(ScenarioError, match=r"plant.agents: no entry for agent 'H'"):

@@ -156,9 +156,50 @@ def escape_commands(scenario, x_all: np.ndarray, velocities: Optional[np.ndarray
     v = np.zeros((len(x_all), 2)) if velocities is None else np.asarray(velocities, float)
     goals = np.array([a.goal for a in scenario.agents], dtype=float)
     rng = np.random.default_rng(scenario.orca.seed)
-    _, commands, _ = nh_orca_commands(np.asarray(x_all, float), v, goals, scenario.orca, scenario.limits,
+    x_all = np.asarray(x_all, float)
+    _, commands, _ = nh_orca_commands(x_all, v, goals, scenario.orca, scenario.limits,
                                       scenario.control.dt, rng, preferred)
-    return commands[list(players)]
+    predicted = ~np.array(scenario.game_driven())
+    out = commands[list(players)]
+    if predicted.any():
+        for n, p in enumerate(players):
+            others = np.arange(len(x_all)) != p
+            out[n] = clearance_escape(x_all[p], out[n], x_all[others, :2], v[others],
+                                      predicted[others], scenario.limits, scenario.control.dt,
+                                      scenario.game.min_distance)
+    return out
+
+
+ESCAPE_HORIZON = 2.0  # s that ``clearance_escape`` looks ahead
+ESCAPE_SPEEDS = (0.0, 0.5, 1.0)  # fractions of v_max ...
+ESCAPE_TURNS = (-1.0, -0.5, 0.0, 0.5, 1.0)  # ... and of the turn-rate bounds, held
+
+
+def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarray,
+                     velocities: np.ndarray, predicted: np.ndarray, limits: LimitsConfig, dt: float,
+                     threat: float) -> np.ndarray:
+    """A fallback command (ours, issue 16) for a robot that an agent we don't command (``predicted``
+    (M,) bool of ``positions`` (M, 2), moving at ``velocities``) would come within ``threat``
+    of in ESCAPE_HORIZON s if the robot stood still: of the commands held over that time (a
+    grid of speeds and turn rates), the one whose closest approach to every other agent (the
+    others at their velocities too) is largest, up to ``threat``; the nearest to ``command``
+    (NH-ORCA's goal-directed step) among equals. Without such a threat: ``command``. NH-ORCA's
+    step alone turns a robot in place in front of a walker who then walks into it."""
+    steps = max(1, int(round(ESCAPE_HORIZON / dt)))
+    t = dt * np.arange(steps + 1)
+    future = positions[:, None, :] + velocities[:, None, :] * t[None, :, None]  # (M, S+1, 2)
+    standing = np.linalg.norm(future - pose[None, None, :2], axis=-1).min(axis=1)
+    if not np.any(predicted & (standing < threat)):
+        return command
+    v = np.array(ESCAPE_SPEEDS) * limits.v_max
+    w = np.array([f * (limits.omega_max if f > 0 else -limits.omega_min) for f in ESCAPE_TURNS])
+    grid = np.stack(np.meshgrid(v, w, indexing="ij"), -1).reshape(-1, 2)
+    grid = np.vstack([grid, np.clip(command, [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])])
+    paths = rollout(pose, np.repeat(grid[:, None, :], steps, axis=1), dt)[..., :2]  # (C, S+1, 2)
+    closest = np.linalg.norm(paths[:, None] - future[None], axis=-1).min(axis=(1, 2))
+    score = np.minimum(closest, threat)
+    best = np.flatnonzero(score >= score.max() - 1e-9)
+    return grid[best[np.argmin(np.linalg.norm(grid[best] - command, axis=1))]].copy()
 
 
 def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[OcpSolution],

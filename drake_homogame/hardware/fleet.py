@@ -31,6 +31,7 @@ from typing import Optional
 import numpy as np
 
 from ..config import Scenario
+from ..prediction import VelocityEstimate
 from .messages import pose_from_transform, twist_message
 from .safety import Fault, RobotSafetyFilter, pose_fault
 
@@ -55,6 +56,8 @@ class _Agent:
     last_sent: np.ndarray = dc.field(default_factory=lambda: np.zeros(2))
     topic: object = None           # roslibpy.Topic of cmd_vel
     subscription: object = None    # roslibpy.Topic of the VICON subject
+    velocity: Optional[VelocityEstimate] = None  # an observed agent's, from its VICON poses
+    velocity_time: float = -np.inf  # time.monotonic() of the pose ``velocity`` last took
 
 
 class JackalFleet:
@@ -78,7 +81,10 @@ class JackalFleet:
             e = entries[agent.name]
             flt = (RobotSafetyFilter(limits, self.safety, self.dt, 2 * scenario.simulation.robot_radius)
                    if e.cmd_vel_topic else None)
-            self.agents[agent.name] = _Agent(agent.name, e.vicon_topic, e.cmd_vel_topic, flt)
+            p = scenario.prediction
+            self.agents[agent.name] = _Agent(
+                agent.name, e.vicon_topic, e.cmd_vel_topic, flt,
+                velocity=None if e.cmd_vel_topic else VelocityEstimate(1, p.velocity_filter, p.max_speed))
         self.log = log
         self._lock = threading.RLock()
         self._ros = None
@@ -160,6 +166,11 @@ class JackalFleet:
             if fault == Fault.POSE_JUMP and agent.pose is not None:
                 jump = float(np.hypot(*(pose[:2] - agent.pose[:2])))
                 self._latch(fault, f"{agent.name}: moved {jump:.2f} m in {now - agent.received:.3f} s")
+            if agent.velocity is not None and now - agent.velocity_time >= self.dt:
+                # one pose a control period, as the diagram's AgentPredictor samples them (a
+                # burst of messages delayed by load would make a difference quotient of noise)
+                agent.velocity.update(pose[None, :2], now - agent.velocity_time)
+                agent.velocity_time = now
             agent.pose, agent.received = pose, now
             agent.poses += 1
         if self.log is not None:
@@ -200,7 +211,8 @@ class JackalFleet:
         self._last_tick = time.monotonic()
 
     def send_command(self, name: str, command) -> Optional[np.ndarray]:
-        """Filter (``safety.RobotSafetyFilter``: clamp, rate limit, the proximity stop) and
+        """Filter (``safety.RobotSafetyFilter``: clamp, rate limit, the proximity stop, the
+        observed agents predicted at the velocity estimated from their VICON poses) and
         publish robot ``name``'s command; zero while a fault is latched or the fleet is not
         running. Returns what was sent (None: observed agent or link down)."""
         self.tick()
@@ -209,8 +221,12 @@ class JackalFleet:
             if a.filter is None:
                 return None
             if self.running and self.fault == Fault.NONE:
-                others = [b.pose for b in self.agents.values() if b is not a and b.pose is not None]
-                u = a.filter(command, a.pose, np.array(others).reshape(-1, 3))
+                seen = [b for b in self.agents.values() if b is not a and b.pose is not None]
+                robots = [b.pose for b in seen if b.velocity is None]
+                people = [b for b in seen if b.velocity is not None]
+                predicted = ((np.array([b.pose[:2] for b in people]),
+                              np.array([b.velocity.velocity[0] for b in people])) if people else None)
+                u = a.filter(command, a.pose, np.array(robots).reshape(-1, 3), predicted)
                 if a.filter.last_stop:
                     self.counters["proximity_stops"] += 1
             else:
