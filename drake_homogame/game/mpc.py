@@ -21,6 +21,7 @@ import numpy as np
 from ..config import LimitsConfig
 from ..dynamics import rollout
 from ..metrics import pair_distances
+from ..prediction import constant_velocity
 
 from .ocp import OcpSolution
 
@@ -187,7 +188,7 @@ def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarra
     step alone turns a robot in place in front of a walker who then walks into it."""
     steps = max(1, int(round(ESCAPE_HORIZON / dt)))
     t = dt * np.arange(steps + 1)
-    future = positions[:, None, :] + velocities[:, None, :] * t[None, :, None]  # (M, S+1, 2)
+    future = constant_velocity(positions, velocities, t)  # (M, S+1, 2)
     standing = np.linalg.norm(future - pose[None, None, :2], axis=-1).min(axis=1)
     if not np.any(predicted & (standing < threat)):
         return command

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..config import LimitsConfig, SafetyConfig
 from ..dynamics import rollout
+from ..prediction import constant_velocity
 
 
 class Fault(enum.IntEnum):
@@ -97,7 +98,7 @@ def drives_into_predicted(pose: np.ndarray, command: np.ndarray, others: np.ndar
     steps = max(1, int(round(check_time / dt)))
     moving = rollout(np.asarray(pose, float), np.tile(np.asarray(command, float), (steps, 1)), dt)[:, :2]
     t = dt * np.arange(steps + 1)
-    predicted = np.asarray(others, float)[:, None, :2] + np.asarray(velocities, float)[:, None] * t[None, :, None]
+    predicted = constant_velocity(np.asarray(others, float)[:, :2], velocities, t)
     d_move = np.linalg.norm(moving[None] - predicted, axis=-1).min(axis=1)
     d_stay = np.linalg.norm(np.asarray(pose, float)[None, None, :2] - predicted, axis=-1).min(axis=1)
     return bool(np.any((d_move < min_distance) & (d_move < d_stay - 1e-6)))
