@@ -403,8 +403,8 @@ class SafetyConfig:
     closer than 2 x robot_radius + ``check_margin`` to an agent we don't command, predicted
     at its estimated velocity, while closing in on it. Such an agent ahead closer than
     ``stop_distance`` stops the robot only if the command brings it closer than standing
-    still would (a robot may drive away from a walker who walks at it; in the diagram's
-    filter, which has the velocities; the fleet's last guard keeps the plain stop).
+    still would (a robot may drive away from a walker who walks at it). The fleet's last
+    guard does the same, with the person's velocity from their VICON poses.
     """
 
     pose_timeout: float = 0.2
