@@ -402,8 +402,9 @@ class SafetyConfig:
     The same holds when the command, held for ``check_time`` seconds, would bring the robot
     closer than 2 x robot_radius + ``check_margin`` to an agent we don't command, predicted
     at its estimated velocity, while closing in on it. Such an agent ahead closer than
-    ``stop_distance`` stops the robot only if the command brings it closer than standing
-    still would (a robot may drive away from a walker who walks at it). The fleet's last
+    ``stop_distance`` stops the robot unless the command keeps it 5 cm farther from them
+    than standing still would (a robot may drive away from a walker who walks at it, not at
+    one who would reach it either way). The fleet's last
     guard does the same, with the person's velocity from their VICON poses.
     """
 

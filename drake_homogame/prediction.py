@@ -10,6 +10,8 @@ all take their predictions from here.
   filtered, capped) or ``stationary``. ``player`` keeps it a player of the game (the paper's
   model of its irrational agent).
 * ``encounter_points``: where agent i will meet each other agent, for the homotopy planner.
+* ``closest_approach``: how close a robot holding a command comes to predicted agents, for
+  the safety filter and the fallback's escape.
 """
 
 from __future__ import annotations
@@ -58,6 +60,23 @@ def constant_velocity(positions: np.ndarray, velocities: np.ndarray, times: np.n
     """Positions (N, M, 2) of agents keeping their velocities (N, 2)."""
     return (np.asarray(positions, float)[:, None, :]
             + np.asarray(velocities, float)[:, None, :] * np.asarray(times, float)[None, :, None])
+
+
+def closest_approach(pose: np.ndarray, commands: np.ndarray, positions: np.ndarray,
+                     velocities: np.ndarray, dt: float, duration: float, first_step: int = 0) -> np.ndarray:
+    """(C, M): how close a unicycle at ``pose`` holding each of ``commands`` (C, 2) for
+    ``duration`` s comes to each agent at ``positions`` (M, 2) keeping ``velocities`` (M, 2),
+    over the steps from ``first_step`` (0: now) on. A non-finite velocity counts as standing."""
+    from .dynamics import rollout
+
+    steps = max(1, int(round(duration / dt)))
+    t = dt * np.arange(steps + 1)
+    v = np.nan_to_num(np.asarray(velocities, float), nan=0.0, posinf=0.0, neginf=0.0)
+    future = constant_velocity(np.asarray(positions, float)[:, :2], v, t)        # (M, S+1, 2)
+    commands = np.asarray(commands, float).reshape(-1, 2)
+    paths = rollout(np.asarray(pose, float), np.repeat(commands[:, None, :], steps, axis=1), dt)[..., :2]
+    gaps = np.linalg.norm(paths[:, None, first_step:] - future[None, :, first_step:], axis=-1)
+    return gaps.min(axis=2)
 
 
 def predict(positions: np.ndarray, velocities: np.ndarray, modes, times: np.ndarray,

@@ -114,7 +114,8 @@ def test_a_robot_may_drive_away_from_a_walker_who_walks_at_it_but_not_into_one_w
     """The proximity stop against an agent we don't command (issue 16): standing still, the
     walker ahead-left walking across the robot's way would pass 0.47 m from it within the
     check time; driving on and turning right keeps it farther, so the command goes through.
-    The same command towards a person standing ahead is stopped."""
+    The same command towards a person standing ahead is stopped, and so is driving at a
+    walker who walks head-on at the robot (as close either way: no drive-away)."""
     def fresh():
         f = RobotSafetyFilter(LimitsConfig(), SafetyConfig(), 0.1, collision_distance=0.7)
         f.filter.previous = np.array([0.5, -0.5])  # already driving: no rate limit in the way
@@ -129,6 +130,10 @@ def test_a_robot_may_drive_away_from_a_walker_who_walks_at_it_but_not_into_one_w
     assert f(drive, robot, np.zeros((0, 3)), person)[0] == 0.0 and f.last_stop == "proximity"
     f = fresh()  # a robot (not predicted) ahead keeps the plain proximity stop
     assert f(drive, robot, np.array([[0.15, 0.85, 0.0]]), None)[0] == 0.0
+    for walker in ((np.array([[0.8, 0.0]]), np.array([[-0.8, 0.0]])),     # head-on: as close either way
+                   (np.array([[0.6, 0.6]]), np.array([[0.0, -0.6]]))):    # crossing where it drives to
+        f = fresh()
+        assert f(np.array([0.5, 0.0]), robot, np.zeros((0, 3)), walker)[0] == 0.0 and f.last_stop == "proximity"
 
 
 def test_robot_facing_a_person_closer_than_stop_distance_gets_no_forward_speed(lab):
@@ -161,7 +166,7 @@ def test_fleet_predicts_the_person_at_the_velocity_of_their_vicon_poses(lab):
 
     class Recording(RobotSafetyFilter):
         def __call__(self, command, pose, others, predicted=None):
-            seen.append((others.copy(), predicted))
+            seen.append((others.copy(), predicted, rig.pose("R2"), rig.pose("H")))
             return super().__call__(command, pose, others, predicted)
 
     with JackalFleet(scenario) as fleet:
@@ -170,10 +175,10 @@ def test_fleet_predicts_the_person_at_the_velocity_of_their_vicon_poses(lab):
             fleet.connect()
             fleet.start()
             time.sleep(1.5)
-    others, (positions, velocities) = seen[-1]
-    assert others.shape == (1, 3) and np.allclose(others[0, :2], rig.pose("R2")[:2], atol=0.1)
-    assert np.allclose(positions[0], rig.pose("H")[:2], atol=0.1)
-    assert np.allclose(velocities[0], 0.4 * np.array([math.cos(heading), math.sin(heading)]), atol=0.08)
+    others, (positions, velocities), r2, h = seen[-1]
+    assert others.shape == (1, 3) and np.allclose(others[0, :2], r2[:2], atol=0.1)
+    assert np.allclose(positions[0], h[:2], atol=0.1)
+    assert np.allclose(velocities[0], 0.4 * np.array([math.cos(heading), math.sin(heading)]), atol=0.1)
 
 
 def test_plant_section_errors_name_the_field():

@@ -21,7 +21,7 @@ import numpy as np
 from ..config import LimitsConfig
 from ..dynamics import rollout
 from ..metrics import pair_distances
-from ..prediction import constant_velocity
+from ..prediction import closest_approach
 
 from .ocp import OcpSolution
 
@@ -186,18 +186,15 @@ def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarra
     others at their velocities too) is largest, up to ``threat``; the nearest to ``command``
     (NH-ORCA's goal-directed step) among equals. Without such a threat: ``command``. NH-ORCA's
     step alone turns a robot in place in front of a walker who then walks into it."""
-    steps = max(1, int(round(ESCAPE_HORIZON / dt)))
-    t = dt * np.arange(steps + 1)
-    future = constant_velocity(positions, velocities, t)  # (M, S+1, 2)
-    standing = np.linalg.norm(future - pose[None, None, :2], axis=-1).min(axis=1)
+    standing = closest_approach(pose, np.zeros(2), positions, velocities, dt, ESCAPE_HORIZON)[0]
     if not np.any(predicted & (standing < threat)):
         return command
     v = np.array(ESCAPE_SPEEDS) * limits.v_max
     w = np.array([f * (limits.omega_max if f > 0 else -limits.omega_min) for f in ESCAPE_TURNS])
     grid = np.stack(np.meshgrid(v, w, indexing="ij"), -1).reshape(-1, 2)
     grid = np.vstack([grid, np.clip(command, [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])])
-    paths = rollout(pose, np.repeat(grid[:, None, :], steps, axis=1), dt)[..., :2]  # (C, S+1, 2)
-    closest = np.linalg.norm(paths[:, None] - future[None], axis=-1).min(axis=(1, 2))
+    # from the next step on: the distances now are the same for every command
+    closest = closest_approach(pose, grid, positions, velocities, dt, ESCAPE_HORIZON, first_step=1).min(axis=1)
     score = np.minimum(closest, threat)
     best = np.flatnonzero(score >= score.max() - 1e-9)
     return grid[best[np.argmin(np.linalg.norm(grid[best] - command, axis=1))]].copy()

@@ -166,7 +166,7 @@ class JackalFleet:
             if fault == Fault.POSE_JUMP and agent.pose is not None:
                 jump = float(np.hypot(*(pose[:2] - agent.pose[:2])))
                 self._latch(fault, f"{agent.name}: moved {jump:.2f} m in {now - agent.received:.3f} s")
-            if agent.velocity is not None and now - agent.velocity_time >= self.dt:
+            if agent.velocity is not None and fault == Fault.NONE and now - agent.velocity_time >= self.dt:
                 # one pose a control period, as the diagram's AgentPredictor samples them (a
                 # burst of messages delayed by load would make a difference quotient of noise)
                 agent.velocity.update(pose[None, :2], now - agent.velocity_time)
@@ -201,6 +201,9 @@ class JackalFleet:
             for a in self.agents.values():
                 if a.filter is not None:
                     a.filter.stop()
+                if a.velocity is not None:  # no velocity from before a fault survives re-arming
+                    a.velocity.valid, a.velocity_time = False, -np.inf
+                    a.velocity.velocity[:] = 0.0
             self.running = True
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="jackal-watchdog", daemon=True)

@@ -12,8 +12,7 @@ import math
 import numpy as np
 
 from ..config import LimitsConfig, SafetyConfig
-from ..dynamics import rollout
-from ..prediction import constant_velocity
+from ..prediction import closest_approach
 
 
 class Fault(enum.IntEnum):
@@ -75,42 +74,46 @@ def pose_fault(pose: np.ndarray, previous: np.ndarray | None, elapsed: float,
     return Fault.NONE
 
 
+def ahead_within(pose: np.ndarray, positions: np.ndarray, distance: float) -> np.ndarray:
+    """(M,) bool: which of ``positions`` (M, >= 2) are closer than ``distance`` (centre to
+    centre) and in the robot's forward half-plane."""
+    delta = np.asarray(positions, dtype=float)[:, :2] - pose[:2]
+    ahead = delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0
+    return ahead & (np.hypot(delta[:, 0], delta[:, 1]) < distance)
+
+
 def blocks_forward_motion(pose: np.ndarray, others: np.ndarray, stop_distance: float) -> bool:
     """True when another agent is closer than ``stop_distance`` (centre to centre) and ahead
     of the robot (in its forward half-plane), so driving forward would close in on it."""
     if len(others) == 0:
         return False
-    delta = np.asarray(others, dtype=float)[:, :2] - pose[:2]
-    ahead = delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0
-    near = np.hypot(delta[:, 0], delta[:, 1]) < stop_distance
-    return bool(np.any(ahead & near))
+    return bool(np.any(ahead_within(pose, others, stop_distance)))
 
 
 def drives_into_predicted(pose: np.ndarray, command: np.ndarray, others: np.ndarray,
                           velocities: np.ndarray, dt: float, check_time: float,
-                          min_distance) -> bool:
+                          min_distance: float) -> bool:
     """True when ``command`` held for ``check_time`` brings the robot closer than
-    ``min_distance`` (a float, or (M,) per agent) to one of ``others`` (positions (M, 2) moving
-    at ``velocities`` (M, 2): agents we don't command, predicted at constant velocity) and
-    closer than standing still would: the motion, not the other agent, closes the gap."""
+    ``min_distance`` to one of ``others`` (positions (M, 2) moving at ``velocities`` (M, 2):
+    agents we don't command, predicted at constant velocity) and closer than standing still
+    would: the motion, not the other agent, closes the gap."""
     if len(others) == 0:
         return False
-    steps = max(1, int(round(check_time / dt)))
-    moving = rollout(np.asarray(pose, float), np.tile(np.asarray(command, float), (steps, 1)), dt)[:, :2]
-    t = dt * np.arange(steps + 1)
-    predicted = constant_velocity(np.asarray(others, float)[:, :2], velocities, t)
-    d_move = np.linalg.norm(moving[None] - predicted, axis=-1).min(axis=1)
-    d_stay = np.linalg.norm(np.asarray(pose, float)[None, None, :2] - predicted, axis=-1).min(axis=1)
+    d_move, d_stay = closest_approach(pose, [command, np.zeros(2)], others, velocities, dt, check_time)
     return bool(np.any((d_move < min_distance) & (d_move < d_stay - 1e-6)))
+
+
+DRIVE_AWAY_GAIN = 0.05  # m: how much farther than standing a robot must keep from a walker ahead
 
 
 class RobotSafetyFilter:
     """One robot's full command filter, the same in simulation and on hardware: the
     ``CommandFilter`` (finite, clamped, rate-limited), then v = 0 (it may still turn; no rate
-    limit on it) when another agent is ahead closer than ``stop_distance``
-    (``blocks_forward_motion``) or when the command would drive into an agent we don't
-    command, predicted at its estimated velocity (``drives_into_predicted``). ``last_stop``:
-    "", "proximity" or "predicted"."""
+    limit on it) when another robot is ahead closer than ``stop_distance``
+    (``blocks_forward_motion``), when an agent we don't command is, unless the command keeps
+    the robot DRIVE_AWAY_GAIN farther from it than standing still would over ``check_time``,
+    or when the command would drive into such an agent, predicted at its estimated velocity
+    (``drives_into_predicted``). ``last_stop``: "", "proximity" or "predicted"."""
 
     def __init__(self, limits: LimitsConfig, safety: SafetyConfig, dt: float, collision_distance: float):
         self.filter = CommandFilter(limits, safety, dt)
@@ -122,22 +125,21 @@ class RobotSafetyFilter:
                  predicted: tuple | None = None) -> np.ndarray:
         """``others`` (M, >= 2): the other agents' poses, those in ``predicted`` left out;
         ``predicted``: (positions, velocities) of the agents we don't command, or None (no
-        such check). One of those ahead closer than ``stop_distance`` stops forward motion
-        only if the motion brings the robot closer to it than standing still would
-        (``drives_into_predicted`` with no distance bound): a robot is let drive away from a
-        walker who walks at it (standing, it would be walked into)."""
+        such check). A walker who walks at a robot walks into it if it stands: the robot may
+        drive away, but not merely as badly (a walker head-on reaches it either way)."""
         u = self.filter(command)
         self.last_stop = ""
         if u[0] != 0.0 and blocks_forward_motion(pose, others, self.safety.stop_distance):
             self.last_stop = "proximity"
         elif u[0] != 0.0 and predicted is not None and len(predicted[0]):
             positions = np.asarray(predicted[0], float)
-            delta = positions[:, :2] - pose[:2]
-            near_ahead = ((delta @ np.array([math.cos(pose[2]), math.sin(pose[2])]) > 0.0)
-                          & (np.hypot(delta[:, 0], delta[:, 1]) < self.safety.stop_distance))
-            bound = np.where(near_ahead, np.inf, self.min_distance)
-            if drives_into_predicted(pose, u, positions, predicted[1], self.dt, self.safety.check_time, bound):
-                self.last_stop = "proximity" if near_ahead.any() else "predicted"
+            near = ahead_within(pose, positions, self.safety.stop_distance)
+            d_move, d_stay = closest_approach(pose, [u, np.zeros(2)], positions, predicted[1],
+                                              self.dt, self.safety.check_time)
+            if np.any(near & (d_move < d_stay + DRIVE_AWAY_GAIN)):
+                self.last_stop = "proximity"
+            elif np.any(~near & (d_move < self.min_distance) & (d_move < d_stay - 1e-6)):
+                self.last_stop = "predicted"  # as ``drives_into_predicted``
         if self.last_stop:
             u[0] = self.filter.previous[0] = 0.0
         return u
