@@ -10,7 +10,7 @@ all take their predictions from here.
   filtered, capped) or ``stationary``. ``player`` keeps it a player of the game (the paper's
   model of its irrational agent).
 * ``encounter_points``: where agent i will meet each other agent, for the homotopy planner.
-* ``closest_approach``: how close a robot holding a command comes to predicted agents, for
+* ``held_command_clearance``: how close a robot holding a command comes to predicted agents, for
   the safety filter and the fallback's escape.
 """
 
@@ -20,6 +20,8 @@ import dataclasses as dc
 from typing import Optional
 
 import numpy as np
+
+from .dynamics import rollout
 
 PREDICTION_MODES = ("constant-velocity", "stationary", "player")
 
@@ -62,13 +64,11 @@ def constant_velocity(positions: np.ndarray, velocities: np.ndarray, times: np.n
             + np.asarray(velocities, float)[:, None, :] * np.asarray(times, float)[None, :, None])
 
 
-def closest_approach(pose: np.ndarray, commands: np.ndarray, positions: np.ndarray,
+def held_command_clearance(pose: np.ndarray, commands: np.ndarray, positions: np.ndarray,
                      velocities: np.ndarray, dt: float, duration: float, first_step: int = 0) -> np.ndarray:
     """(C, M): how close a unicycle at ``pose`` holding each of ``commands`` (C, 2) for
     ``duration`` s comes to each agent at ``positions`` (M, 2) keeping ``velocities`` (M, 2),
     over the steps from ``first_step`` (0: now) on. A non-finite velocity counts as standing."""
-    from .dynamics import rollout
-
     steps = max(1, int(round(duration / dt)))
     t = dt * np.arange(steps + 1)
     v = np.nan_to_num(np.asarray(velocities, float), nan=0.0, posinf=0.0, neginf=0.0)

@@ -21,7 +21,7 @@ import numpy as np
 from ..config import LimitsConfig
 from ..dynamics import rollout
 from ..metrics import pair_distances
-from ..prediction import closest_approach
+from ..prediction import held_command_clearance
 
 from .ocp import OcpSolution
 
@@ -186,7 +186,7 @@ def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarra
     others at their velocities too) is largest, up to ``threat``; the nearest to ``command``
     (NH-ORCA's goal-directed step) among equals. Without such a threat: ``command``. NH-ORCA's
     step alone turns a robot in place in front of a walker who then walks into it."""
-    standing = closest_approach(pose, np.zeros(2), positions, velocities, dt, ESCAPE_HORIZON)[0]
+    standing = held_command_clearance(pose, np.zeros(2), positions, velocities, dt, ESCAPE_HORIZON)[0]
     if not np.any(predicted & (standing < threat)):
         return command
     v = np.array(ESCAPE_SPEEDS) * limits.v_max
@@ -194,7 +194,7 @@ def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarra
     grid = np.stack(np.meshgrid(v, w, indexing="ij"), -1).reshape(-1, 2)
     grid = np.vstack([grid, np.clip(command, [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])])
     # from the next step on: the distances now are the same for every command
-    closest = closest_approach(pose, grid, positions, velocities, dt, ESCAPE_HORIZON, first_step=1).min(axis=1)
+    closest = held_command_clearance(pose, grid, positions, velocities, dt, ESCAPE_HORIZON, first_step=1).min(axis=1)
     score = np.minimum(closest, threat)
     best = np.flatnonzero(score >= score.max() - 1e-9)
     return grid[best[np.argmin(np.linalg.norm(grid[best] - command, axis=1))]].copy()

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from ..config import LimitsConfig, SafetyConfig
-from ..prediction import closest_approach
+from ..prediction import held_command_clearance
 
 
 class Fault(enum.IntEnum):
@@ -90,17 +90,11 @@ def blocks_forward_motion(pose: np.ndarray, others: np.ndarray, stop_distance: f
     return bool(np.any(ahead_within(pose, others, stop_distance)))
 
 
-def drives_into_predicted(pose: np.ndarray, command: np.ndarray, others: np.ndarray,
-                          velocities: np.ndarray, dt: float, check_time: float,
-                          min_distance: float) -> bool:
-    """True when ``command`` held for ``check_time`` brings the robot closer than
-    ``min_distance`` to one of ``others`` (positions (M, 2) moving at ``velocities`` (M, 2):
-    agents we don't command, predicted at constant velocity) and closer than standing still
-    would: the motion, not the other agent, closes the gap."""
-    if len(others) == 0:
-        return False
-    d_move, d_stay = closest_approach(pose, [command, np.zeros(2)], others, velocities, dt, check_time)
-    return bool(np.any((d_move < min_distance) & (d_move < d_stay - 1e-6)))
+def closes_in(d_move: np.ndarray, d_stay: np.ndarray, min_distance: float) -> np.ndarray:
+    """(M,) bool, from ``held_command_clearance`` of the command and of standing still: the
+    command brings the robot closer than ``min_distance`` to an agent we don't command and
+    closer than standing still would: the motion, not the other agent, closes the gap."""
+    return (d_move < min_distance) & (d_move < d_stay - 1e-6)
 
 
 DRIVE_AWAY_GAIN = 0.05  # m: how much farther than standing a robot must keep from a walker ahead
@@ -113,7 +107,7 @@ class RobotSafetyFilter:
     (``blocks_forward_motion``), when an agent we don't command is, unless the command keeps
     the robot DRIVE_AWAY_GAIN farther from it than standing still would over ``check_time``,
     or when the command would drive into such an agent, predicted at its estimated velocity
-    (``drives_into_predicted``). ``last_stop``: "", "proximity" or "predicted"."""
+    (``closes_in``). ``last_stop``: "", "proximity" or "predicted"."""
 
     def __init__(self, limits: LimitsConfig, safety: SafetyConfig, dt: float, collision_distance: float):
         self.filter = CommandFilter(limits, safety, dt)
@@ -134,12 +128,12 @@ class RobotSafetyFilter:
         elif u[0] != 0.0 and predicted is not None and len(predicted[0]):
             positions = np.asarray(predicted[0], float)
             near = ahead_within(pose, positions, self.safety.stop_distance)
-            d_move, d_stay = closest_approach(pose, [u, np.zeros(2)], positions, predicted[1],
+            d_move, d_stay = held_command_clearance(pose, [u, np.zeros(2)], positions, predicted[1],
                                               self.dt, self.safety.check_time)
             if np.any(near & (d_move < d_stay + DRIVE_AWAY_GAIN)):
                 self.last_stop = "proximity"
-            elif np.any(~near & (d_move < self.min_distance) & (d_move < d_stay - 1e-6)):
-                self.last_stop = "predicted"  # as ``drives_into_predicted``
+            elif np.any(~near & closes_in(d_move, d_stay, self.min_distance)):
+                self.last_stop = "predicted"
         if self.last_stop:
             u[0] = self.filter.previous[0] = 0.0
         return u
