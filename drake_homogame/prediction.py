@@ -150,6 +150,11 @@ class VelocityEstimate:
         self.valid = True
         return self.velocity.copy()
 
+    def reset(self) -> None:
+        """Forget the poses seen so far: the next ``update`` starts again from zero velocity."""
+        self.velocity[:] = 0.0
+        self.valid = False
+
     def as_vector(self) -> np.ndarray:
         return np.concatenate([self.previous.reshape(-1), self.velocity.reshape(-1), [float(self.valid)]])
 

@@ -202,8 +202,8 @@ class JackalFleet:
                 if a.filter is not None:
                     a.filter.stop()
                 if a.velocity is not None:  # no velocity from before a fault survives re-arming
-                    a.velocity.valid, a.velocity_time = False, -np.inf
-                    a.velocity.velocity[:] = 0.0
+                    a.velocity.reset()
+                    a.velocity_time = -np.inf
             self.running = True
         self._stop.clear()
         self._watchdog = threading.Thread(target=self._watch, name="jackal-watchdog", daemon=True)
