@@ -11,6 +11,7 @@ walked against the schema so that a bad file gets a one-line error that names th
 
 import dataclasses as dc
 import math
+import re
 import typing
 from pathlib import Path
 from typing import List, Optional
@@ -797,6 +798,25 @@ def _validate_plant(scenario: Scenario) -> None:
         raise ScenarioError("plant.agents: no agent has a cmd_vel_topic, nothing would move")
 
 
+class _Yaml12Floats(yaml.SafeLoader):
+    """PyYAML's safe loader, reading ``1e-3`` as a number as YAML 1.2 (and Drake's loader) do;
+    YAML 1.1 wants a dot (``1.0e-3``) and reads ``1e-3`` as a string."""
+
+
+_Yaml12Floats.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                  |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+                  |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                  |[-+]?\.(?:inf|Inf|INF)
+                  |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def _load_yaml(text: str):
+    return yaml.load(text, Loader=_Yaml12Floats)
+
+
 def _one_line(exc: BaseException) -> str:
     return " ".join(str(exc).split())
 
@@ -804,7 +824,7 @@ def _one_line(exc: BaseException) -> str:
 def load_scenario_text(text: str, source: str = "<string>") -> Scenario:
     """Parse, check and load a scenario from YAML text. Raises ScenarioError."""
     try:
-        raw = yaml.safe_load(text)
+        raw = _load_yaml(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -879,7 +899,7 @@ def apply_overrides(scenario: Scenario, assignments) -> Scenario:
             known = ", ".join(k for k, t in hints.items() if dc.is_dataclass(_unwrap_optional(t)[0]))
             raise ScenarioError(f"--set {path}: unknown section {section!r} (known: {known})")
         try:
-            value = yaml.safe_load(raw)
+            value = _load_yaml(raw)
         except yaml.YAMLError:
             raise ScenarioError(f"--set {path}: cannot parse the value {raw!r}") from None
         field_type = typing.get_type_hints(type(target)).get(field)
@@ -901,7 +921,7 @@ def preset_assignments(path: str | Path) -> list[str]:
     Raises ScenarioError."""
     path = Path(path)
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = _load_yaml(path.read_text())
     except FileNotFoundError:
         raise ScenarioError(f"--preset: no such file {str(path)!r}") from None
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:

@@ -4,7 +4,7 @@ import sys
 import pytest
 
 from drake_homogame.cli import main
-from drake_homogame.config import ScenarioError, load_scenario, load_scenario_text
+from drake_homogame.config import ScenarioError, apply_overrides, load_scenario, load_scenario_text
 
 TWO = """
 agents:
@@ -29,6 +29,14 @@ def test_unnamed_agents_get_default_names():
 
 def test_solver_selectable_in_yaml():
     assert load_scenario_text(TWO + "game: {solver: ipopt}\n").game.solver == "ipopt"
+
+
+def test_a_number_written_1e_3_is_a_number_in_a_file_and_in_set():
+    s = load_scenario_text(TWO + "game: {rti_qp_tolerance: 1e-3}\n")
+    assert s.game.rti_qp_tolerance == 1e-3
+    assert apply_overrides(s, ["game.rti_qp_tolerance=2e-4"]).game.rti_qp_tolerance == 2e-4
+    with pytest.raises(ScenarioError, match="game.rti_qp_tolerance: expected a number, got 'tight'"):
+        apply_overrides(s, ["game.rti_qp_tolerance=tight"])
 
 
 def test_scripted_agent_loads():
