@@ -65,7 +65,8 @@ def constant_velocity(positions: np.ndarray, velocities: np.ndarray, times: np.n
 
 
 def held_command_clearance(pose: np.ndarray, commands: np.ndarray, positions: np.ndarray,
-                     velocities: np.ndarray, dt: float, duration: float, first_step: int = 0) -> np.ndarray:
+                           velocities: np.ndarray, dt: float, duration: float,
+                           first_step: int = 0) -> np.ndarray:
     """(C, M): how close a unicycle at ``pose`` holding each of ``commands`` (C, 2) for
     ``duration`` s comes to each agent at ``positions`` (M, 2) keeping ``velocities`` (M, 2),
     over the steps from ``first_step`` (0: now) on. A non-finite velocity counts as standing."""

@@ -129,7 +129,7 @@ class RobotSafetyFilter:
             positions = np.asarray(predicted[0], float)
             near = ahead_within(pose, positions, self.safety.stop_distance)
             d_move, d_stay = held_command_clearance(pose, [u, np.zeros(2)], positions, predicted[1],
-                                              self.dt, self.safety.check_time)
+                                                    self.dt, self.safety.check_time)
             if np.any(near & (d_move < d_stay + DRIVE_AWAY_GAIN)):
                 self.last_stop = "proximity"
             elif np.any(~near & closes_in(d_move, d_stay, self.min_distance)):
