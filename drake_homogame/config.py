@@ -154,6 +154,11 @@ class GameConfig:
     v_max dt per step whatever the headings, infeasible for such a pair (every solve fails
     until the fallback moves them).
 
+    ``plan_rate_limits`` (issue 16, off by default: measured, not kept; README "What the
+    safety filter costs without walkers"): with the safety filter on, a plan's first control
+    u_0 is kept within what the filter's rate limits pass after the command it applied last
+    (``mpc.first_control_box``), so the plan starts with the command the robots get.
+
     ``solver: sqp-rti`` (``game/sqp_rti.py``) solves one QP per tick instead: ``rti_*`` set the
     QP iterations per tick, the L1 slack penalty, the QP solver's tolerance and iteration cap,
     the largest nonlinear constraint violation a step may leave, and the QP solver (``piqp``,
@@ -196,6 +201,7 @@ class GameConfig:
     rti_retry_steps: int = 1
     fallback: str = "nh-orca"
     recovery_ramp: str = "unicycle"
+    plan_rate_limits: bool = False
 
 
 @dc.dataclass

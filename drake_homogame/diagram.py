@@ -117,6 +117,8 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None, sce
         builder.Connect(mux.get_output_port(0), safety.GetInputPort("joint_state"))
         builder.Connect(predictor.GetOutputPort("velocities"), safety.GetInputPort("velocities"))
         applied = safety.GetOutputPort("command")
+        if controller.HasInputPort("applied_command"):  # plans start from what the robots get
+            builder.Connect(applied, controller.GetInputPort("applied_command"))
     builder.Connect(applied, demux.get_input_port(0))
     planner = None
     if controller.HasInputPort("velocities"):

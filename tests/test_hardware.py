@@ -16,7 +16,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from drake_homogame.config import LimitsConfig, SafetyConfig, ScenarioError, load_scenario, load_scenario_text
-from drake_homogame.diagram import EXPORTED_OUTPUTS, build_diagram, run_on_jackals
+from drake_homogame.diagram import EXPORTED_OUTPUTS, build_diagram, run_on_jackals, simulate
 from drake_homogame.game.baseline import BaselineGame
 from drake_homogame.hardware.fleet import FleetError, JackalFleet
 from drake_homogame.hardware.messages import pose_from_transform, transform_message, yaw_from_quaternion
@@ -92,6 +92,40 @@ def test_command_filter_clamps_rate_limits_and_zeroes_nan():
     assert np.allclose(u, [limits.v_max, limits.omega_max])   # then clamped to the limits
     assert np.allclose(f([0.0, 0.0]), [limits.v_max - 0.2, limits.omega_max - 0.2])  # braking 2 m/s^2
     assert np.allclose(f([float("inf"), 0.0]), [limits.v_max - 0.4, limits.omega_max - 0.4])
+
+
+def test_the_rate_box_is_what_the_command_filter_passes_unchanged():
+    f = CommandFilter(LimitsConfig(v_min=-0.5), SafetyConfig(), dt=0.1)
+    rng = np.random.default_rng(3)
+    for previous in rng.uniform([-0.5, -0.5], [0.5, 0.5], (50, 2)).tolist() + [[0.0, 0.0]]:
+        lower, upper = f.rate_box(previous)
+        for command in rng.uniform([-0.5, -0.5], [0.5, 0.5], (20, 2)):
+            f.previous = np.array(previous)
+            assert np.allclose(f(command), np.clip(command, lower, upper))
+
+
+@pytest.mark.parametrize("solver", ["sqp-rti", "snopt"])
+def test_plans_start_with_the_command_the_safety_filter_lets_through(crossing, solver):
+    """game.plan_rate_limits: a solved tick's u_0 is within what the filter's rate limits pass
+    after the command it applied last, so from rest the robots get the commands the game
+    planned; without it the filter cuts the first ones (a plan the robots do not follow)."""
+    crossing.game.solver = solver
+    crossing.prefilter.top_k = 1
+    crossing.simulation.time_limit = 1.5
+
+    def largest_cut(plan_rate_limits: bool) -> float:
+        crossing.game.plan_rate_limits = plan_rate_limits
+        result = simulate(crossing)
+        assert result.safety_stops == (0, 0)
+        filters = [CommandFilter(crossing.limits, crossing.safety, crossing.control.dt) for _ in crossing.agents]
+        planned = (result.diagnostics["solved"] > 0.5) & (result.diagnostics["goal_turns"] == 0)
+        cuts = [np.abs(np.array([f(u) for f, u in zip(filters, commands)]) - commands).max()
+                for commands in result.commands]
+        assert planned.sum() >= 10
+        return max(c for c, p in zip(cuts, planned) if p)
+
+    assert largest_cut(True) < 1e-6
+    assert largest_cut(False) > 0.05
 
 
 def test_pose_fault_flags_nan_and_impossible_jumps():

@@ -75,6 +75,26 @@ def test_slack_is_used_only_when_the_problem_is_infeasible(crossing, qp_solver):
     assert np.max(rti.last_slack) > 1e-3
 
 
+@pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
+def test_the_first_control_box_bounds_u0_and_is_lifted_again(crossing, qp_solver):
+    """``first_control`` bounds u_0 of every player in both QP solvers, the next solve
+    without it has the limits again, and the other steps keep the limits."""
+    crossing.game.rti_qp_solver = qp_solver
+    rti = SqpRtiOcp(2, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+    T = crossing.control.horizon
+    x0 = np.array([[0.0, 0.0, 0.0], [0.0, 1.5, 0.0]])
+    refs = np.stack([np.column_stack([np.linspace(0, 3, T + 1), np.full(T + 1, y)]) for y in (0.0, 1.5)])
+    guess = rti.guess_from_references(x0, refs)
+    box = (np.array([[0.0, -0.1], [0.0, -0.1]]), np.array([[0.1, 0.1], [0.2, 0.1]]))
+    for _ in range(2):  # the second solve takes PIQP's update path
+        bounded = rti.solve(x0, refs, *guess, first_control=box)
+        assert np.all(bounded.commands[:, 0] >= box[0] - 1e-9) and np.all(bounded.commands[:, 0] <= box[1] + 1e-9)
+        assert bounded.commands[:, 0, 0] == pytest.approx([0.1, 0.2], abs=1e-3)  # the references pull at v_max
+        assert bounded.commands[:, 1:, 0].max() == pytest.approx(crossing.limits.v_max, abs=1e-3)
+    free = rti.solve(x0, refs, *guess)
+    assert free.commands[:, 0, 0] == pytest.approx([crossing.limits.v_max] * 2, abs=1e-3)
+
+
 def test_homotopy_game_with_sqp_rti_reaches_goals(crossing):
     crossing.game.solver = "sqp-rti"
     m = compute_metrics(simulate(crossing))

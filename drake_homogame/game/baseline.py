@@ -10,8 +10,8 @@ import numpy as np
 from ..config import Scenario
 from ..references import time_indexed_reference
 from ..prediction import Roles
-from .mpc import (Packer, PlanMemory, escape_commands, obstacle_margin, receding_horizon_tick,
-                  solve_warm_then_cold)
+from .mpc import (Packer, PlanMemory, escape_commands, first_control_box, obstacle_margin,
+                  receding_horizon_tick, solve_warm_then_cold)
 from . import make_ocp
 from .ocp import OcpSolution
 
@@ -19,10 +19,12 @@ from .ocp import OcpSolution
 class BaselineGame:
     """Straight-line references tau_b from each player's start to its goal, solved with g_b.
 
-    The game interface used by ``PotentialGameMpc``: ``step(x, memory, plan, velocities)``
-    returns the command (every agent; zeros for a predicted one), the new memory vector and
-    this tick's diagnostics. Predicted agents (``Roles``) are data: their positions over the
-    horizon (``velocities``: the predictor's estimate) enter the OCP as obstacles.
+    The game interface used by ``PotentialGameMpc``: ``step(x, memory, plan, velocities,
+    applied)`` returns the command (every agent; zeros for a predicted one), the new memory
+    vector and this tick's diagnostics (``applied``: the safety filter's last command, 2 per
+    agent, or None; ``mpc.first_control_box``). Predicted agents (``Roles``) are data: their
+    positions over the horizon (``velocities``: the predictor's estimate) enter the OCP as
+    obstacles.
     """
 
     needs_plan = False
@@ -58,17 +60,21 @@ class BaselineGame:
         return np.stack([time_indexed_reference(p, x[:2], c.v_ref, c.dt, c.horizon)
                          for p, x in zip(self.paths, x_init)])
 
-    def solve(self, x_init: np.ndarray, warm: Optional[tuple], obstacles=None) -> OcpSolution:
-        """The players' OCP from their states ``x_init``, away from ``obstacles``."""
-        return solve_warm_then_cold(self.ocp, x_init, self.references(x_init), warm, (), obstacles)
+    def solve(self, x_init: np.ndarray, warm: Optional[tuple], obstacles=None,
+              first_control=None) -> OcpSolution:
+        """The players' OCP from their states ``x_init``, away from ``obstacles``, u_0 within
+        ``first_control``."""
+        return solve_warm_then_cold(self.ocp, x_init, self.references(x_init), warm, (), obstacles,
+                                    first_control=first_control)
 
-    def step(self, x: np.ndarray, memory: np.ndarray, plan=None, velocities=None):
+    def step(self, x: np.ndarray, memory: np.ndarray, plan=None, velocities=None, applied=None):
         s = self.scenario
+        box = first_control_box(s, None if applied is None else applied[self.roles.players], self._driven)
         previous = PlanMemory.from_arrays(self._packer.unpack(memory))
         obstacles = self.roles.obstacles(x, velocities, s.control, s.prediction.hold_after)
         xp = x[self.roles.players]
         tick = receding_horizon_tick(xp, previous, s.limits, s.control.dt,
-                                     lambda x0, warm: self.solve(x0, warm, obstacles),
+                                     lambda x0, warm: self.solve(x0, warm, obstacles, box),
                                      s.game.min_distance, s.game.replay_tolerance, self._driven,
                                      obstacles, lambda: escape_commands(s, x, velocities, self.roles.players))
         diag = {"game_ms": 1e3 * tick.solution.solve_time,

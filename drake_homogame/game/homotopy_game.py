@@ -35,8 +35,8 @@ from ..homotopy.signatures import ABSENT, winding_codes
 from ..references import arc_lengths, path_progress
 from ..prediction import Roles
 from ..dynamics import wrap_angle
-from .mpc import (Packer, PlanMemory, brake_command, escape_commands, fallback_tick, obstacle_margin,
-                  shifted_guess, solve_warm_then_cold, success_tick)
+from .mpc import (Packer, PlanMemory, brake_command, escape_commands, fallback_tick, first_control_box,
+                  obstacle_margin, shifted_guess, solve_warm_then_cold, success_tick)
 from . import make_ocp
 
 
@@ -145,7 +145,8 @@ def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
 
 
 def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
-                    obstacles=None, retry: bool = True, patient: bool = False, absent=None):
+                    obstacles=None, retry: bool = True, patient: bool = False, absent=None,
+                    first_control=None):
     """One candidate from start to end, a worker's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
     references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
@@ -153,12 +154,13 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
     (``mpc.solve_warm_then_cold``; ``retry`` False: not). ``free``: the free candidate, solved
     with the baseline's distance constraints (``ocp.distance_variant``) instead of g_h;
     ``obstacles``: the predicted agents' positions; ``absent``: the pairs without g_h (local
-    classes, ``HomotopyGame.absent_pairs``)."""
+    classes, ``HomotopyGame.absent_pairs``); ``first_control``: u_0's box
+    (``mpc.first_control_box``)."""
     if free:
         ocp = ocp.distance_variant
     refs = candidate_references(x, paths, control)
     warm = shifted_guess(*cached[:2], x, cached[2], control.dt) if cached is not None else None
-    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent)
+    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent, first_control)
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
@@ -493,10 +495,12 @@ class HomotopyGame:
                 "goal_turns": 0.0, "roundabout_ticks": float(roundabout),
                 **dict.fromkeys(self.class_fields, np.nan)}
 
-    def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None):
+    def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None, applied=None):
+        """One tick (``BaselineGame.step``'s interface)."""
         s = self.scenario
         K, S = self.K, self.slots
         obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
+        box = first_control_box(s, None if applied is None else applied[self.roles.players], self._driven)
         x = x_all[self.roles.players]
         m = self._packer.unpack(memory)
         if np.any(m["roundabout_on"] > 0.5):
@@ -533,7 +537,7 @@ class HomotopyGame:
                 penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
             cached, retry = self._cached(m, k, classes[k], cache_age)
             absent = self.absent_pairs(candidates[k]) if k < len(candidates) else None
-            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False, False, absent))
+            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, False, False, absent, box))
 
         tol = s.simulation.goal_tolerance
 
@@ -599,7 +603,7 @@ class HomotopyGame:
             # NH-ORCA's step (below) gets the robots moving
             cached, retry = self._cached(m, K, None, cache_age)
             order.append(K)
-            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None))
+            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None, box))
             free = solve_candidate(self.ocp, *tasks[-1])
             jam = free.states if escapes and free.success and self._jammed(free.states, x, watch["caught"]) else None
             results.append(None if jam is not None else free)

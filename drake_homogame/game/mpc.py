@@ -20,6 +20,7 @@ import numpy as np
 
 from ..config import LimitsConfig
 from ..dynamics import rollout
+from ..hardware.safety import CommandFilter
 from ..metrics import pair_distances
 from ..prediction import held_command_clearance
 
@@ -102,6 +103,23 @@ def shifted_guess(states: np.ndarray, commands: np.ndarray, x_init: np.ndarray, 
     steps = min(steps, T)
     Us = np.concatenate([commands[:, steps:], np.repeat(commands[:, -1:], steps, axis=1)], axis=1)
     return rollout(x_init, Us, dt), Us
+
+
+def first_control_box(scenario, applied: Optional[np.ndarray], driven: Sequence[bool]) -> Optional[tuple]:
+    """u_0's box (lower, upper), each (P, 2), for the OCPs' ``first_control``: within the
+    limits, what the safety filter's rate limits pass (``CommandFilter.rate_box``) after
+    ``applied`` (P, 2), the command it applied last, for the players the game drives
+    (``driven``); the limits for the others. None (the limits alone) without ``applied`` (no
+    filter) or with ``game.plan_rate_limits`` false."""
+    if applied is None or not scenario.game.plan_rate_limits:
+        return None
+    lim, dt = scenario.limits, scenario.control.dt
+    low, high = np.array([lim.v_min, lim.omega_min]), np.array([lim.v_max, lim.omega_max])
+    lower, upper = CommandFilter(lim, scenario.safety_settings(), dt).rate_box(applied)
+    mine = np.asarray(driven, bool)[:, None]
+    lower = np.where(mine, np.clip(lower, low, high), low)
+    upper = np.where(mine, np.clip(upper, low, high), high)
+    return lower, np.maximum(upper, lower)
 
 
 def brake_command(num_agents: int, limits: LimitsConfig) -> np.ndarray:
@@ -236,7 +254,7 @@ def success_tick(solution: OcpSolution) -> TickResult:
 def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
                          warm: Optional[tuple], steps: tuple = (),
                          obstacles: Optional[np.ndarray] = None, retry: bool = True,
-                         patient: bool = False, absent=None) -> OcpSolution:
+                         patient: bool = False, absent=None, first_control=None) -> OcpSolution:
     """``ocp.solve`` from the warm start (None: from the references); a failed warm-started
     solve is retried once from the references (the shifted plan can lead the solver astray).
     Every game handles failures this way. ``steps`` ((max_steps,), SQP-RTI) applies to the
@@ -244,10 +262,12 @@ def solve_warm_then_cold(ocp, x_init: np.ndarray, references: np.ndarray,
     no retry (the homotopy game retries its candidates itself, when all failed). A retry is
     ``patient`` (SQP-RTI: more steps, no giving up; ``patient`` True: this solve too). If both fail,
     the warm-started iterate is kept (SQP-RTI continues from it at the next tick); the solve
-    times add up. ``absent``: the homotopy game's pairs without g_h (``ocp.pair_modes``)."""
+    times add up. ``absent``: the homotopy game's pairs without g_h (``ocp.pair_modes``);
+    ``first_control``: u_0's box (``first_control_box``)."""
     kw = {} if obstacles is None else {"obstacles": obstacles}
     if absent is not None:
         kw["absent"] = absent
+    kw["first_control"] = first_control
     if warm is None:
         return ocp.solve(x_init, references, *ocp.guess_from_references(x_init, references),
                          **kw, **({"patient": True} if patient else {}))

@@ -371,13 +371,15 @@ class PotentialGameOcp:
         self._tau = np.zeros((N, T, 2))
 
         self._init_bounds = []
+        self._u_bounds = []  # per agent, its controls' box; u_0's entries are set per solve
+        self._first_control = None  # the u_0 box in force (``_set_first_control``)
         self._tracking = []
         for i in range(N):
             self._init_bounds.append(prog.AddBoundingBoxConstraint(
                 np.zeros(3), np.zeros(3), self.X[i][0, :]))
-            prog.AddBoundingBoxConstraint(
+            self._u_bounds.append(prog.AddBoundingBoxConstraint(
                 np.tile([limits.v_min, limits.omega_min], T),
-                np.tile([limits.v_max, limits.omega_max], T), self.U[i].reshape(-1))
+                np.tile([limits.v_max, limits.omega_max], T), self.U[i].reshape(-1)))
             positions = self.X[i][:, :2].reshape(-1)
             self._tracking.append(prog.AddQuadraticCost(
                 np.eye(2 * (T + 1)), np.zeros(2 * (T + 1)), 0.0, positions, is_convex=True))
@@ -512,14 +514,30 @@ class PotentialGameOcp:
                 out = obstacles is not None and bool(obstacles[i][o])
                 b.evaluator().set_bounds(np.full(T, -np.inf), np.full(T, np.inf if out else 0.0))
 
+    def _set_first_control(self, first_control) -> None:
+        """u_0's bounds: the limits, or within them the box ``first_control`` = (lower, upper),
+        each (N, 2) (``mpc.first_control_box``: what the safety filter's rate limits pass)."""
+        if first_control is None and self._first_control is None:
+            return
+        lim, T = self.limits, self.horizon
+        for i, b in enumerate(self._u_bounds):
+            lower = np.tile([lim.v_min, lim.omega_min], T)
+            upper = np.tile([lim.v_max, lim.omega_max], T)
+            if first_control is not None:
+                lower[:2], upper[:2] = first_control[0][i], first_control[1][i]
+            b.evaluator().set_bounds(lower, upper)
+        self._first_control = first_control
+
     def solve(self, x_init: np.ndarray, references: np.ndarray,
               initial_states: np.ndarray, initial_commands: np.ndarray,
               obstacles: np.ndarray | None = None, patient: bool = False,
-              absent=None) -> OcpSolution:
+              absent=None, first_control=None) -> OcpSolution:
         """Solve from joint state x_init (N, 3) tracking references (N, T+1, 2), away from the
         predicted agents' positions ``obstacles`` (O, T+1, 2) (``patient``: SQP-RTI's; SNOPT
-        always converges or fails; ``absent``: ``_set_absent``)."""
+        always converges or fails; ``absent``: ``_set_absent``; ``first_control``:
+        ``_set_first_control``)."""
         self._set_absent(absent)
+        self._set_first_control(first_control)
         self._set_references(np.asarray(x_init, float), np.asarray(references, float))
         self._set_obstacles(np.asarray(x_init, float), obstacles)
         guess = np.zeros(self.prog.num_vars())

@@ -199,6 +199,11 @@ class SqpRtiOcp:
                                max_iter=game.rti_qp_max_iter, polishing=False, warm_starting=True)
         else:
             self._setup_piqp(np.array(rows), np.array(cols))
+        self._u0_rows = ru + 2 * T * np.arange(N)[:, None] + np.arange(2)       # (N, 2) rows of u_0
+        self._u0_cols = np.array(self._u_base)[:, None] + np.arange(2)           # (N, 2) its z index
+        self._u0_box = (self._l[self._u0_rows].copy(), self._u[self._u0_rows].copy())
+        self._limits_box = self._u0_box
+        self._piqp_bounds_stale = False  # u_0's box changed since the PIQP solver got its bounds
         self._y = None
         self.last_slack = np.zeros(self.nz - self.nx)
         self.last_steps, self.last_violation = 0, np.inf
@@ -254,11 +259,13 @@ class SqpRtiOcp:
         h_l, h_u = l[rp:rs][keep], u[rp:rs][keep]
         c = np.concatenate([q[:nx], q[nx + kept]])
         self._piqp_vars = np.concatenate([np.arange(nx), nx + kept])  # z index of each variable
-        if self._solver is not None and np.array_equal(keep, self._piqp_rows):
-            self._solver.update(c=c, A=eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u)
-            return self._solver
         x_l, x_u = self._x_bounds
         v = self._piqp_vars
+        if self._solver is not None and np.array_equal(keep, self._piqp_rows):
+            bounds = {"x_l": x_l[v], "x_u": x_u[v]} if self._piqp_bounds_stale else {}
+            self._solver.update(c=c, A=eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u, **bounds)
+            self._piqp_bounds_stale = False
+            return self._solver
         solver = self._piqp.SparseSolver()
         st = solver.settings
         st.verbose = False
@@ -269,6 +276,7 @@ class SqpRtiOcp:
         st.preconditioner_iter = 0  # see the module docstring
         solver.setup(sparse.diags(self._P_diag[v]).tocsc(), c, eq, l[:ru], G, h_l, h_u, x_l[v], x_u[v])
         self._solver, self._piqp_rows = solver, keep.copy()
+        self._piqp_bounds_stale = False
         return solver
 
     def _solve_qp(self, q: np.ndarray, z0: np.ndarray, keep: np.ndarray):
@@ -361,11 +369,24 @@ class SqpRtiOcp:
         v = (bound - c) if self.coupling == "distance" else (c - bound)
         return float(np.max(v, initial=0.0))
 
+    def _set_first_control(self, first_control) -> None:
+        """u_0's bounds: the limits, or the box ``first_control`` = (lower, upper), each (N, 2)
+        (``mpc.first_control_box``), as the control rows' bounds (OSQP) and the variables'
+        (PIQP)."""
+        box = self._limits_box if first_control is None else tuple(np.asarray(b, float) for b in first_control)
+        if all(np.array_equal(a, b) for a, b in zip(box, self._u0_box)):
+            return
+        self._u0_box = box
+        self._l[self._u0_rows], self._u[self._u0_rows] = box
+        if self.qp_solver != "osqp":
+            self._x_bounds[0][self._u0_cols], self._x_bounds[1][self._u0_cols] = box
+            self._piqp_bounds_stale = True
+
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,
               initial_commands: np.ndarray, max_steps: int | None = None,
               obstacles: np.ndarray | None = None, patient: bool = False,
-              absent=None) -> OcpSolution:
+              absent=None, first_control=None) -> OcpSolution:
         """Up to ``game.rti_iterations`` (or ``max_steps``) QP steps from the initial guess,
         away from the predicted agents' positions ``obstacles`` (O, T+1, 2). ``patient``: the
         retry of a tick that would otherwise fall back: PATIENT_STEPS times the steps, and no
@@ -373,8 +394,10 @@ class SqpRtiOcp:
         than a few steps). The solution holds the last iterate even when the candidate fails
         (``success`` False): the homotopy game continues from it at the next tick. ``absent``:
         local classes, (players (N, N), predicted agents (N, O)) bool, True where the second is
-        outside the first's neighbourhood (``ocp.pair_modes``); None: every pair present."""
+        outside the first's neighbourhood (``ocp.pair_modes``); None: every pair present.
+        ``first_control``: u_0's box (``_set_first_control``)."""
         start = time.perf_counter()
+        self._set_first_control(first_control)
         self._absent = absent
         self._modes = None if absent is None else pair_modes(self.pairs, absent[0])
         x_init = np.asarray(x_init, float)
@@ -485,6 +508,7 @@ class SqpRtiOcp:
             return status, Xb, Ub, None
         X, U = self._unpack(z)
         U = np.clip(U, [self.limits.v_min, self.limits.omega_min], [self.limits.v_max, self.limits.omega_max])
+        U[:, 0] = np.clip(U[:, 0], *self._u0_box)
         return status, X, U, z[self.nx:]
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):

@@ -44,17 +44,22 @@ class CommandFilter:
         self.dw = safety.max_angular_acceleration * dt
         self.previous = np.zeros(2)
 
+    def rate_box(self, previous) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), each shaped like ``previous`` (..., 2): the commands the rate limit
+        passes unchanged after ``previous``: v within ``dv_up`` of it away from zero (speeding
+        up, or from rest either way) and ``dv_down`` towards and past zero; omega within ``dw``."""
+        p = np.asarray(previous, dtype=float)
+        v0 = p[..., 0]
+        lower = np.stack([v0 - np.where(v0 > 0.0, self.dv_down, self.dv_up), p[..., 1] - self.dw], -1)
+        upper = np.stack([v0 + np.where(v0 < 0.0, self.dv_down, self.dv_up), p[..., 1] + self.dw], -1)
+        return lower, upper
+
     def __call__(self, command) -> np.ndarray:
         u = np.asarray(command, dtype=float).reshape(2)
         if not np.all(np.isfinite(u)):
             u = np.zeros(2)
         u = np.clip(u, self.lower, self.upper)
-        v0, w0 = self.previous
-        speeding_up = abs(u[0]) > abs(v0) and u[0] * v0 >= 0.0
-        dv = self.dv_up if speeding_up else self.dv_down
-        v = float(np.clip(u[0], v0 - dv, v0 + dv))
-        w = float(np.clip(u[1], w0 - self.dw, w0 + self.dw))
-        self.previous = np.array([v, w])
+        self.previous = np.clip(u, *self.rate_box(self.previous))
         return self.previous.copy()
 
     def stop(self) -> None:

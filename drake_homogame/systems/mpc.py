@@ -16,8 +16,9 @@ class PotentialGameMpc(LeafSystem):
     """Periodic discrete update every dt: one ``game.step``.
 
     Inputs ``joint_state`` (3N), ``velocities`` (2N, the AgentPredictor's; unconnected: the
-    predicted agents stand still) and, for games that need it, ``plan`` (the HomotopyPlanner's
-    Pi_top, abstract). Outputs ``command`` (2N, zero-order hold) and ``diagnostics``
+    predicted agents stand still), ``applied_command`` (2N, the SafetyFilter's last command,
+    for ``game.plan_rate_limits``; unconnected: no filter) and, for games that need it, ``plan``
+    (the HomotopyPlanner's Pi_top, abstract). Outputs ``command`` (2N, zero-order hold) and ``diagnostics``
     (``game.diagnostic_fields``), both state output ports, and ``plan_prediction`` (the applied
     plan from the next tick on, for the planner; computed from the state only). The game's memory (previous plan,
     warm starts, previous homotopy class) lives in discrete state, so the system keeps no
@@ -35,6 +36,7 @@ class PotentialGameMpc(LeafSystem):
                       if game.needs_plan else None)
         # the AgentPredictor's velocity estimates (2N), for the predicted agents (optional)
         self._velocities = self.DeclareVectorInputPort("velocities", 2 * N)
+        self._applied = self.DeclareVectorInputPort("applied_command", INPUT_SIZE * N)
         self._command = self.DeclareDiscreteState(INPUT_SIZE * N)
         self._memory = self.DeclareDiscreteState(game.initial_memory())
         self._diagnostics = self.DeclareDiscreteState(len(self.diagnostic_fields))
@@ -61,8 +63,10 @@ class PotentialGameMpc(LeafSystem):
         plan = self._plan.Eval(context) if self._plan is not None else None
         velocities = (self._velocities.Eval(context).reshape(self._N, 2)
                       if self._velocities.HasValue(context) else None)
+        applied = (self._applied.Eval(context).reshape(self._N, INPUT_SIZE)
+                   if self._applied.HasValue(context) else None)
         memory = context.get_discrete_state(self._memory).value()
-        command, memory, diag = self.game.step(x, memory, plan, velocities)
+        command, memory, diag = self.game.step(x, memory, plan, velocities, applied)
         diag["total_ms"] = 1e3 * (time.perf_counter() - start) + diag.get("planner_ms", 0.0) \
             + diag.get("prefilter_ms", 0.0)
         values = np.array([diag[f] for f in self.diagnostic_fields])
