@@ -146,9 +146,10 @@ def test_the_game_solves_each_candidate_with_its_absent_pairs(monkeypatch):
     seen = []
     original = hg.solve_warm_then_cold
 
-    def recording(ocp, x_init, references, warm, steps=(), obstacles=None, retry=True, patient=False, absent=None):
+    def recording(ocp, x_init, references, warm, steps=(), obstacles=None, retry=True, patient=False, absent=None,
+                  first_control=None):
         seen.append((references, patient, absent))
-        return original(ocp, x_init, references, warm, steps, obstacles, retry, patient, absent)
+        return original(ocp, x_init, references, warm, steps, obstacles, retry, patient, absent, first_control)
 
     monkeypatch.setattr(hg, "solve_warm_then_cold", recording)
     game = hg.HomotopyGame(scenario)
