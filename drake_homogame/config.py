@@ -16,6 +16,7 @@ import typing
 from pathlib import Path
 from typing import List, Optional
 
+import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 
@@ -92,6 +93,10 @@ class LimitsConfig:
     v_max: float = 0.55
     omega_min: float = -0.5
     omega_max: float = 0.5
+
+    def bounds(self) -> tuple:
+        """(u_L, u_U): the lower and upper bound of a command (v, omega), as arrays."""
+        return np.array([self.v_min, self.omega_min]), np.array([self.v_max, self.omega_max])
 
 
 @dc.dataclass

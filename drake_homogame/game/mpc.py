@@ -113,9 +113,9 @@ def first_control_box(scenario, applied: Optional[np.ndarray], driven: Sequence[
     filter) or with ``game.plan_rate_limits`` false."""
     if applied is None or not scenario.game.plan_rate_limits:
         return None
-    lim, dt = scenario.limits, scenario.control.dt
-    low, high = np.array([lim.v_min, lim.omega_min]), np.array([lim.v_max, lim.omega_max])
-    lower, upper = CommandFilter(lim, scenario.safety_settings(), dt).rate_box(applied)
+    lim = scenario.limits
+    low, high = lim.bounds()
+    lower, upper = CommandFilter(lim, scenario.safety_settings(), scenario.control.dt).rate_box(applied)
     mine = np.asarray(driven, bool)[:, None]
     lower = np.where(mine, np.clip(lower, low, high), low)
     upper = np.where(mine, np.clip(upper, low, high), high)
@@ -124,9 +124,7 @@ def first_control_box(scenario, applied: Optional[np.ndarray], driven: Sequence[
 
 def brake_command(num_agents: int, limits: LimitsConfig) -> np.ndarray:
     """v = 0, omega = 0, clipped to the bounds."""
-    cmd = np.array([np.clip(0.0, limits.v_min, limits.v_max),
-                    np.clip(0.0, limits.omega_min, limits.omega_max)])
-    return np.tile(cmd, (num_agents, 1))
+    return np.tile(np.clip(np.zeros(2), *limits.bounds()), (num_agents, 1))
 
 
 @dc.dataclass(frozen=True)
@@ -210,7 +208,7 @@ def clearance_escape(pose: np.ndarray, command: np.ndarray, positions: np.ndarra
     v = np.array(ESCAPE_SPEEDS) * limits.v_max
     w = np.array([f * (limits.omega_max if f > 0 else -limits.omega_min) for f in ESCAPE_TURNS])
     grid = np.stack(np.meshgrid(v, w, indexing="ij"), -1).reshape(-1, 2)
-    grid = np.vstack([grid, np.clip(command, [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])])
+    grid = np.vstack([grid, np.clip(command, *limits.bounds())])
     # from the next step on: the distances now are the same for every command
     closest = held_command_clearance(pose, grid, positions, velocities, dt, ESCAPE_HORIZON, first_step=1).min(axis=1)
     score = np.minimum(closest, threat)
@@ -236,8 +234,7 @@ def fallback_tick(memory: PlanMemory, limits: LimitsConfig, solution: Optional[O
     if (replay and memory.valid and age < T
             and replay_is_safe(x_init[mine], memory.commands[mine, age:], dt, separation, tolerance,
                                obstacles)):
-        command = np.clip(memory.commands[:, age],
-                          [limits.v_min, limits.omega_min], [limits.v_max, limits.omega_max])
+        command = np.clip(memory.commands[:, age], *limits.bounds())
         return TickResult(command, dc.replace(memory, age=age), solution, False, "previous-plan")
     if escape is not None:
         command = np.where(mine[:, None], escape, brake_command(N, limits))

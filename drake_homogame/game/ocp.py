@@ -378,8 +378,7 @@ class PotentialGameOcp:
             self._init_bounds.append(prog.AddBoundingBoxConstraint(
                 np.zeros(3), np.zeros(3), self.X[i][0, :]))
             self._u_bounds.append(prog.AddBoundingBoxConstraint(
-                np.tile([limits.v_min, limits.omega_min], T),
-                np.tile([limits.v_max, limits.omega_max], T), self.U[i].reshape(-1)))
+                *(np.tile(b, T) for b in limits.bounds()), self.U[i].reshape(-1)))
             positions = self.X[i][:, :2].reshape(-1)
             self._tracking.append(prog.AddQuadraticCost(
                 np.eye(2 * (T + 1)), np.zeros(2 * (T + 1)), 0.0, positions, is_convex=True))
@@ -519,10 +518,9 @@ class PotentialGameOcp:
         each (N, 2) (``mpc.first_control_box``: what the safety filter's rate limits pass)."""
         if first_control is None and self._first_control is None:
             return
-        lim, T = self.limits, self.horizon
+        T = self.horizon
         for i, b in enumerate(self._u_bounds):
-            lower = np.tile([lim.v_min, lim.omega_min], T)
-            upper = np.tile([lim.v_max, lim.omega_max], T)
+            lower, upper = (np.tile(bound, T) for bound in self.limits.bounds())
             if first_control is not None:
                 lower[:2], upper[:2] = first_control[0][i], first_control[1][i]
             b.evaluator().set_bounds(lower, upper)

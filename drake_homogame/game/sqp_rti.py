@@ -182,8 +182,7 @@ class SqpRtiOcp:
         self._l = np.zeros(self.m)
         self._u = np.zeros(self.m)
         ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
-        self._l[ru:rp] = np.tile([limits.v_min, limits.omega_min], N * T)
-        self._u[ru:rp] = np.tile([limits.v_max, limits.omega_max], N * T)
+        self._l[ru:rp], self._u[ru:rp] = (np.tile(b, N * T) for b in limits.bounds())
         self._l[rs:] = 0.0
         self._u[rs:] = np.inf
         # Coupling signs: distance rows are "J p + s >= rhs", homotopy rows "J p - s <= rhs".
@@ -507,7 +506,7 @@ class SqpRtiOcp:
         if z is None:
             return status, Xb, Ub, None
         X, U = self._unpack(z)
-        U = np.clip(U, [self.limits.v_min, self.limits.omega_min], [self.limits.v_max, self.limits.omega_max])
+        U = np.clip(U, *self.limits.bounds())
         U[:, 0] = np.clip(U[:, 0], *self._u0_box)
         return status, X, U, z[self.nx:]
 

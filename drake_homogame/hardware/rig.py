@@ -251,8 +251,7 @@ class FakeJackalLab:
         """Integrate every body at physics_rate; stream poses at pose_rate."""
         period, pose_period = 1.0 / self.physics_rate, 1.0 / self.pose_rate
         last = next_pose = time.monotonic()
-        lo = np.array([JACKAL_LIMITS.v_min, JACKAL_LIMITS.omega_min])
-        hi = np.array([JACKAL_LIMITS.v_max, JACKAL_LIMITS.omega_max])
+        lo, hi = JACKAL_LIMITS.bounds()
         while not self._stop.wait(period):
             now = time.monotonic()
             h, last = now - last, now

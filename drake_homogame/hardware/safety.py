@@ -37,8 +37,7 @@ class CommandFilter:
     """
 
     def __init__(self, limits: LimitsConfig, safety: SafetyConfig, dt: float):
-        self.lower = np.array([limits.v_min, limits.omega_min])
-        self.upper = np.array([limits.v_max, limits.omega_max])
+        self.lower, self.upper = limits.bounds()
         self.dv_up = safety.max_linear_acceleration * dt
         self.dv_down = safety.max_linear_deceleration * dt
         self.dw = safety.max_angular_acceleration * dt
