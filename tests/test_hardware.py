@@ -95,13 +95,21 @@ def test_command_filter_clamps_rate_limits_and_zeroes_nan():
 
 
 def test_the_rate_box_is_what_the_command_filter_passes_unchanged():
+    """``rate_box`` against the rate limit's rule: v changes by at most dv_up when its size
+    grows (from rest either way), else by dv_down; omega by dw. The filter passes a command
+    inside the box unchanged, and clips one outside to it."""
     f = CommandFilter(LimitsConfig(v_min=-0.5), SafetyConfig(), dt=0.1)
     rng = np.random.default_rng(3)
     for previous in rng.uniform([-0.5, -0.5], [0.5, 0.5], (50, 2)).tolist() + [[0.0, 0.0]]:
         lower, upper = f.rate_box(previous)
         for command in rng.uniform([-0.5, -0.5], [0.5, 0.5], (20, 2)):
+            v0, w0 = previous
+            speeding_up = abs(command[0]) > abs(v0) and command[0] * v0 >= 0.0
+            dv = f.dv_up if speeding_up else f.dv_down
+            rule = [np.clip(command[0], v0 - dv, v0 + dv), np.clip(command[1], w0 - f.dw, w0 + f.dw)]
+            assert np.allclose(np.clip(command, lower, upper), rule)
             f.previous = np.array(previous)
-            assert np.allclose(f(command), np.clip(command, lower, upper))
+            assert np.allclose(f(command), rule)
 
 
 @pytest.mark.parametrize("solver", ["sqp-rti", "snopt"])

@@ -518,9 +518,9 @@ class PotentialGameOcp:
         each (N, 2) (``mpc.first_control_box``: what the safety filter's rate limits pass)."""
         if first_control is None and self._first_control is None:
             return
-        T = self.horizon
+        limits = [np.tile(bound, self.horizon) for bound in self.limits.bounds()]
         for i, b in enumerate(self._u_bounds):
-            lower, upper = (np.tile(bound, T) for bound in self.limits.bounds())
+            lower, upper = (bound.copy() for bound in limits)
             if first_control is not None:
                 lower[:2], upper[:2] = first_control[0][i], first_control[1][i]
             b.evaluator().set_bounds(lower, upper)

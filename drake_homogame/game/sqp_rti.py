@@ -200,8 +200,8 @@ class SqpRtiOcp:
             self._setup_piqp(np.array(rows), np.array(cols))
         self._u0_rows = ru + 2 * T * np.arange(N)[:, None] + np.arange(2)       # (N, 2) rows of u_0
         self._u0_cols = np.array(self._u_base)[:, None] + np.arange(2)           # (N, 2) its z index
-        self._u0_box = (self._l[self._u0_rows].copy(), self._u[self._u0_rows].copy())
-        self._limits_box = self._u0_box
+        self._limits_box = tuple(np.tile(b, (N, 1)) for b in limits.bounds())  # u_0 without a box
+        self._u0_box = self._limits_box
         self._piqp_bounds_stale = False  # u_0's box changed since the PIQP solver got its bounds
         self._y = None
         self.last_slack = np.zeros(self.nz - self.nx)
