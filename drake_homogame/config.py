@@ -234,7 +234,9 @@ class HomotopyConfig:
     ``conflict_delay`` (ours, with ``arrival``): the estimate past the horizon also counts
     the crossings of the candidate's continuations (``homotopy_game.conflict_delay``: per
     pair that would come closer than beta_o r_o, the time one of the two needs to let the
-    other by) where they link ``conflict_min`` robots or more. Without it straight lines
+    other by) where they link ``conflict_min`` robots or more, and those coming closer than
+    that to a predicted agent's predicted position, whatever the group (they do not yield;
+    issue 16). Without it straight lines
     that all cross in the middle just past the horizon score as free flow, and at N = 10 the
     free candidate led run after run into the jam (issue 17). A crossing of two or three is
     the game's to resolve: counting every crossing, classes won at N = 3 on crossings the

@@ -185,12 +185,15 @@ class Roles:
         return Roles(np.flatnonzero(~np.array(pred, bool)), np.flatnonzero(pred),
                      tuple(m for m, p in zip(modes, pred) if p), scenario.num_agents)
 
-    def obstacles(self, x: np.ndarray, velocities, control, hold_after: float) -> Optional[np.ndarray]:
-        """The predicted agents' positions (O, T+1, 2) at k dt from now (None: there are none)."""
+    def obstacles(self, x: np.ndarray, velocities, control, hold_after: float,
+                  times: Optional[np.ndarray] = None) -> Optional[np.ndarray]:
+        """The predicted agents' positions (O, T+1, 2) at k dt from now, or (O, M, 2) at
+        ``times`` [s] from now (None: there are none)."""
         if not len(self.predicted):
             return None
         v = np.zeros((len(self.predicted), 2)) if velocities is None else velocities[self.predicted]
-        times = control.dt * np.arange(control.horizon + 1)
+        if times is None:
+            times = control.dt * np.arange(control.horizon + 1)
         return predict(x[self.predicted, :2], v, self.modes, times, hold_after)
 
     def full_command(self, commands: np.ndarray) -> np.ndarray:

@@ -311,6 +311,32 @@ def test_straight_lines_crossing_past_the_horizon_cost_the_wait_a_rotary_does_no
     assert delay(late, min_group=2) == 0.0
 
 
+def test_a_straight_line_through_a_person_standing_on_it_past_the_horizon_costs_the_wait(crossing):
+    """conflict_delay with predicted agents: one robot (fewer than conflict_min: no crossing
+    of robots counts) whose straight line to its goal runs, past the horizon, through a
+    person standing on it loses margin / v_ref; the path of a class round the person, at the
+    margin, loses nothing, and neither does a person gone from the line when it gets there."""
+    from drake_homogame.game.homotopy_game import conflict_delay, continuation_times
+    from drake_homogame.prediction import predict
+
+    c, T, margin = crossing.control, crossing.control.horizon, 1.0
+    times = continuation_times(c)
+    straight = [np.array([[-6.0, 0.0], [6.0, 0.0]])]
+    arc = np.linspace(np.pi, 0.0, 40)
+    around = [np.vstack([[-6.0, 0.0], 1.1 * np.column_stack([np.cos(arc), np.sin(arc)]), [6.0, 0.0]])]
+    standing = predict(np.zeros((1, 2)), np.zeros((1, 2)), ["stationary"], times)
+    walking_off = predict(np.zeros((1, 2)), np.array([[0.0, 0.5]]), ["constant-velocity"], times)
+
+    def delay(paths, person):
+        plan = np.stack([_along(p, c, T) for p in paths])
+        return conflict_delay(plan, paths, c, margin, crossing.homotopy.conflict_min, person)
+
+    assert delay(straight, None) == 0.0
+    assert delay(straight, standing) == pytest.approx(margin / c.v_ref, rel=0.05)
+    assert delay(around, standing) == 0.0
+    assert delay(straight, walking_off) == 0.0
+
+
 class _FailsUnlessFree:
     """A stand-in OCP: every homotopy candidate's solve fails; its ``distance_variant`` (the
     free candidate's) is the real one."""

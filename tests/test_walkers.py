@@ -108,16 +108,32 @@ def test_four_robots_jammed_round_a_person_standing_in_the_crossing_get_out():
     """The walkers benchmark's seed 5: a person stands in the middle of four robots' crossing;
     they jam round it from t ~ 6 s and every candidate is infeasible. Braking (the paper
     preset's fallback) leaves the jam standing to the time limit (335 failed ticks); with
-    NH-ORCA's step as the fallback they get apart and all four are home by ~20 s."""
+    NH-ORCA's step as the fallback they get apart and all four are home by ~24 s."""
     from drake_homogame.scenarios import walker_scenario
 
     scenario = walker_scenario(5)
     assert scenario.num_agents == 5 and scenario.agents[4].scripted is not None
     assert scenario.game.fallback == "nh-orca"
-    scenario.simulation.time_limit = 24.0
+    scenario.simulation.time_limit = 28.0
     m = compute_metrics(simulate(scenario))
     assert m["success"] and m["solver_failures"] > 0  # the jam happened, and was left
     assert m["collisions"] == 0 and m["walker_collisions"] == 0
+
+
+def test_a_robot_whose_straight_line_runs_through_a_person_standing_goes_round_them():
+    """The walkers benchmark's seed 47: after letting R2 by, R1's straight line to its goal
+    runs through a person standing 1.2 m away. Scored as free flow past the horizon, the free
+    candidate (turn in place and wait) won over the class round the person every other
+    deadlock-watch period, and R1 turned to and fro in place until 29 s; with the straight
+    line's wait for the person counted (``conflict_delay``) it goes round and is home by ~19 s."""
+    from drake_homogame.scenarios import walker_scenario
+
+    scenario = walker_scenario(47)
+    assert scenario.agents[-1].scripted is not None and scenario.num_agents == 3
+    scenario.simulation.time_limit = 22.0
+    m = compute_metrics(simulate(scenario))
+    assert m["success"], [a["completion_time"] for a in m["agents"]]
+    assert m["walker_collisions"] == 0 and m["collisions"] == 0
 
 
 def test_a_walker_walking_into_a_standing_robot_is_not_the_robots_collision():

@@ -89,7 +89,15 @@ CONFLICT_STEP = 0.2  # s: sampling of the agents' continuations past the horizon
 CONFLICT_WINDOW = 20.0  # s past the horizon that the continuations are followed for
 
 
-def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group: int) -> float:
+def continuation_times(control) -> np.ndarray:
+    """Times [s] from now of the samples of the continuations past the horizon
+    (``conflict_delay``): the horizon's end, then every CONFLICT_STEP for CONFLICT_WINDOW."""
+    n = int(round(CONFLICT_WINDOW / CONFLICT_STEP))
+    return control.horizon * control.dt + CONFLICT_STEP * np.arange(n + 1)
+
+
+def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group: int,
+                   obstacles: np.ndarray | None = None) -> float:
     """Seconds, summed over the pairs of agents, that the crossings of a candidate's
     continuations past the horizon are estimated to cost (``homotopy.conflict_delay``): each
     agent continues from its plan's end along the rest of its candidate path at v_ref (at
@@ -99,23 +107,36 @@ def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group:
     left to the game, which resolves a crossing of two or three within the horizon). The
     plan itself keeps the margin, its continuation does not: without this, straight lines
     that all cross in the middle a few seconds past the horizon score as free flow, and a
-    joint class that passes round them as a detour."""
+    joint class that passes round them as a detour.
+
+    ``obstacles`` (O, len(continuation_times), 2): the predicted agents there (standing after
+    ``prediction.hold_after``). A continuation closer than ``margin`` to one loses the same,
+    whatever the group: they do not yield, and a straight line through a person standing on
+    it is no free flow (the free candidate's, which then won tick after tick over the class
+    that goes round them, while its plan stood; issue 16)."""
     N = len(states)
-    if N < min_group:
+    against = obstacles is not None and len(obstacles) > 0
+    if N < min_group and not against:
         return 0.0
     n = int(round(CONFLICT_WINDOW / CONFLICT_STEP))
     c = np.stack([time_indexed_reference(points, X[-1, :2], control.v_ref, CONFLICT_STEP, n)
                   for X, points in zip(states, paths)])
+    delay = 0.0
+    if against:
+        closest = np.linalg.norm(c[:, None] - np.asarray(obstacles, float)[None], axis=-1).min(axis=2)
+        delay += float(np.sum(np.maximum(margin - closest, 0.0)))
+    if N < min_group:
+        return delay / control.v_ref
     i, j = np.triu_indices(N, 1)
     short = margin - np.linalg.norm(c[i] - c[j], axis=-1).min(axis=1)
     crossing = short > 0.0
     if np.count_nonzero(crossing) < min_group - 1:
-        return 0.0
+        return delay / control.v_ref
     links = sparse.coo_matrix((np.ones(crossing.sum()), (i[crossing], j[crossing])), shape=(N, N))
     _, group = connected_components(links, directed=False)
     size = np.bincount(group)[group]
     counted = crossing & (size[i] >= min_group)
-    return float(np.sum(short[counted])) / control.v_ref
+    return (delay + float(np.sum(short[counted]))) / control.v_ref
 
 
 def arrival_lower_bound(x: np.ndarray, paths, goals: np.ndarray, control, limits,
@@ -500,6 +521,9 @@ class HomotopyGame:
         s = self.scenario
         K, S = self.K, self.slots
         obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
+        beyond = (self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after,
+                                       continuation_times(s.control))
+                  if s.homotopy.conflict_delay else None)  # past the horizon (conflict_delay)
         box = first_control_box(s, None if applied is None else applied[self.roles.players], self._driven)
         x = x_all[self.roles.players]
         m = self._packer.unpack(memory)
@@ -566,7 +590,7 @@ class HomotopyGame:
                          + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
                 if s.homotopy.conflict_delay:
                     value += conflict_delay(sol.states, paths[k], s.control, self.separation,
-                                            s.homotopy.conflict_min)
+                                            s.homotopy.conflict_min, beyond)
             else:
                 value = sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
             scored[k] = (sol, value)
