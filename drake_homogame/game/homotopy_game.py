@@ -87,13 +87,13 @@ def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_to
 
 CONFLICT_STEP = 0.2  # s: sampling of the agents' continuations past the horizon (``conflict_delay``)
 CONFLICT_WINDOW = 20.0  # s past the horizon that the continuations are followed for
+CONFLICT_SAMPLES = int(round(CONFLICT_WINDOW / CONFLICT_STEP))  # steps of a continuation
 
 
 def continuation_times(control) -> np.ndarray:
     """Times [s] from now of the samples of the continuations past the horizon
     (``conflict_delay``): the horizon's end, then every CONFLICT_STEP for CONFLICT_WINDOW."""
-    n = int(round(CONFLICT_WINDOW / CONFLICT_STEP))
-    return control.horizon * control.dt + CONFLICT_STEP * np.arange(n + 1)
+    return control.horizon * control.dt + CONFLICT_STEP * np.arange(CONFLICT_SAMPLES + 1)
 
 
 def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group: int,
@@ -118,9 +118,8 @@ def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group:
     against = obstacles is not None and len(obstacles) > 0
     if N < min_group and not against:
         return 0.0
-    n = int(round(CONFLICT_WINDOW / CONFLICT_STEP))
-    c = np.stack([time_indexed_reference(points, X[-1, :2], control.v_ref, CONFLICT_STEP, n)
-                  for X, points in zip(states, paths)])
+    c = np.stack([time_indexed_reference(points, X[-1, :2], control.v_ref, CONFLICT_STEP,
+                                         CONFLICT_SAMPLES) for X, points in zip(states, paths)])
     delay = 0.0
     if against:
         closest = np.linalg.norm(c[:, None] - np.asarray(obstacles, float)[None], axis=-1).min(axis=2)
