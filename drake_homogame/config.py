@@ -180,7 +180,11 @@ class GameConfig:
     factor, and ``rti_give_up_violation`` once a step leaves it above that [m] (at N = 6,
     15 % fewer QPs a tick; few candidates that far off pass within the tick's three steps);
     a failed candidate's class gets ``rti_retry_steps`` steps from its last iterate at the
-    next tick (0: restart it from its references).
+    next tick (0: restart it from its references). ``rti_row_stride`` (issue 17): a players' coupling
+    row more than 0.2 m clear of its bound at the linearization point (and that far from the
+    pair's stages that are not) is in the QP only at every stride-th stage (k = 1, 1 + s, ...,
+    and k = T); the check after the step still covers every stage (1: every stage, the
+    paper's problem; 3, the default, about halves the game's time a tick at N = 10-12).
     """
 
     solver: str = "sqp-rti"
@@ -200,6 +204,7 @@ class GameConfig:
     parallel_candidates: int = 0
     rti_early_exit: bool = True
     rti_screen_distance: float = 1.5
+    rti_row_stride: int = 3
     rti_min_contraction: float = 0.5
     rti_give_up_violation: float = 1.0
     replay_tolerance: float = 0.1
@@ -674,7 +679,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "major_optimality_tolerance", "major_feasibility_tolerance",
                   "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",
                   "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance",
-                  "rti_screen_distance", "rti_min_contraction", "rti_give_up_violation"):
+                  "rti_screen_distance", "rti_min_contraction", "rti_give_up_violation",
+                  "rti_row_stride"):
         _require_positive(getattr(game, field), f"game.{field}")
     orca = scenario.orca
     for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",

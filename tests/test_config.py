@@ -128,7 +128,7 @@ def test_the_paper_preset_is_the_published_method():
     assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
         "planner.others=snapshot", "planner.neighbours=20", "homotopy.selection=potential", "homotopy.free_candidate=false",
         "homotopy.goal_turn=false", "homotopy.conflict_delay=false", "prediction.mode=player", "game.fallback=brake",
-        "game.recovery_ramp=top-speed"])
+        "game.recovery_ramp=top-speed", "game.rti_row_stride=1"])
 
 
 def test_a_missing_preset_names_the_known_ones(capsys):

@@ -34,6 +34,7 @@ def _part_way(scenario, fraction):
 @pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
 def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
     crossing.game.rti_qp_solver = qp_solver
+    crossing.game.rti_row_stride = 1        # every stage's row: SNOPT's problem
     crossing.game.solver = "snopt"
     game = BaselineGame(crossing)           # SNOPT
     x0 = np.array([a.start for a in crossing.agents])
@@ -169,6 +170,7 @@ def test_screened_rows_leave_the_step_unchanged():
 
     scenario = random_scenario(6, 0)
     scenario.game.solver = "sqp-rti"
+    scenario.game.rti_row_stride = 1        # screening alone (the stride: the next test)
     scenario.game.rti_qp_tolerance = 1e-7   # compare the QPs' solutions, not their accuracy
     game = HomotopyGame(scenario)
     x, plan = _part_way(scenario, 0.25)   # some pairs about to meet
@@ -183,6 +185,63 @@ def test_screened_rows_leave_the_step_unchanged():
     assert full_ocp.last_rows == (rows, rows)
     assert screened.success == full.success
     np.testing.assert_allclose(screened.states, full.states, atol=1e-3)  # a row lost: 0.2 m
+
+
+def _pair_distances(states):
+    i, j = np.triu_indices(states.shape[0], 1)
+    return np.linalg.norm(states[i, 1:, :2] - states[j, 1:, :2], axis=-1)  # (pairs, T)
+
+
+def test_rows_off_the_stride_stay_out_of_the_qp_and_every_stage_keeps_its_distance(crossing):
+    """rti_row_stride = 3: rows well clear of their bound are in the QP at stages 1, 4, 7, ...
+    and T only, yet the iterated solution keeps every stage's pair min_distance apart, at the
+    cost of the solution with every row (the crossing about to meet: rows active)."""
+    x0 = np.array([a.start for a in crossing.agents])
+    goals = np.array([a.goal for a in crossing.agents])
+    x0[:, :2] += 0.3 * (goals - x0[:, :2])
+    refs = BaselineGame(crossing).references(x0)
+    solutions, kept = {}, {}
+    for stride in (1, 3):
+        crossing.game.rti_row_stride = stride
+        rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+        solutions[stride] = _iterate(rti, x0, refs, rti.guess_from_references(x0, refs), 15)
+        kept[stride] = rti.last_rows[0]
+    assert kept[3] < 0.8 * kept[1]
+    d = _pair_distances(solutions[3].states)
+    assert d.min() == pytest.approx(crossing.game.min_distance, abs=5e-3)  # active, and kept
+    assert solutions[3].cost == pytest.approx(solutions[1].cost, rel=1e-3)
+
+
+def test_rows_near_their_bound_keep_every_stage_and_rows_clear_of_it_only_the_strides(crossing):
+    """rti_row_stride = 3 at the crossing about to meet: a row within 0.2 m of min_distance at
+    the linearization point is in the QP with its pair's two stages either side, one 0.2-1.5 m
+    clear of it only at stages 1, 4, ..., T, one farther (screened) at none."""
+    crossing.game.rti_row_stride = 3
+    rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+    x0 = np.array([a.start for a in crossing.agents])
+    goals = np.array([a.goal for a in crossing.agents])
+    x0[:, :2] += 0.3 * (goals - x0[:, :2])
+    refs = BaselineGame(crossing).references(x0)
+    X, U = rti.guess_from_references(x0, refs)
+    seen = {}
+    solve_qp = rti._solve_qp
+
+    def spy(q, z0, keep):
+        seen["keep"] = keep.reshape(len(rti.pairs), -1).copy()
+        return solve_qp(q, z0, keep)
+
+    rti._solve_qp = spy
+    rti.solve(x0, refs, X, U, max_steps=1)
+    clear = _pair_distances(X) - crossing.game.min_distance   # rows (0, 1), (0, 2), (1, 2)
+    T = rti.horizon
+    on_stride = np.broadcast_to((np.arange(T) % 3 == 0) | (np.arange(T) == T - 1), clear.shape)
+    near, screened = clear < 0.2, clear >= crossing.game.rti_screen_distance
+    around = near.copy()
+    for shift in (1, 2):
+        around[:, shift:] |= near[:, :-shift]
+        around[:, :-shift] |= near[:, shift:]
+    assert near.any() and (~around & ~screened & ~on_stride).any()   # both kinds are there
+    np.testing.assert_array_equal(seen["keep"], ~screened & (around | on_stride))
 
 
 def test_simulate_stops_its_worker_processes(crossing):

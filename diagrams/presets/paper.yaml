@@ -11,8 +11,9 @@
 # other agent has an entry in every H-signature (ours: the 7 nearest, which is all of them
 # up to N = 8). A pair already closer than its margin is asked to get back at top speed
 # whatever its headings (the paper says nothing about it; ours asks what the unicycles can
-# make up).
+# make up). Every stage's coupling rows are in each SQP-RTI QP (ours: a row 0.2 m clear of its
+# bound only every third stage).
 planner: {others: snapshot, neighbours: 20}
 homotopy: {selection: potential, free_candidate: false, goal_turn: false, conflict_delay: false}
 prediction: {mode: player}
-game: {fallback: brake, recovery_ramp: top-speed}
+game: {fallback: brake, recovery_ramp: top-speed, rti_row_stride: 1}

@@ -33,6 +33,18 @@ a row left out would sit at 0 as one more bounded variable: dropping them cut PI
 by ~15 % at N = 6, same solution), and it is set up again whenever the row set changes
 (~1 ms at N = 6, against ~8 ms for its solve); OSQP keeps every row (its setup is fixed).
 
+Rows by stride (``game.rti_row_stride`` = s): a players' coupling row more than
+STRIDE_DENSE_DISTANCE clear of its bound at the linearization point, and at least s stages
+from a row of its pair that is not, enters the QP only at stages k = 1, 1 + s, 1 + 2s, ...
+and T; the check after the step is on every stage. Two points in straight relative motion
+that keep distance r at two stages come no closer than sqrt(r^2 - (d/2)^2) between them, d
+their relative motion over the s steps (at most 2 v_max s dt, 0.33 m at s = 3): 1.4 cm under
+r = 1 m, against the 0.2 m those rows have to spare. Thinned near their bound, rows put back
+as they get violated chase each other from stage to stage (converged 5 cm inside); without
+the s stages round them, a step's violation moves to the next stage left out: at N = 12
+7 times the failed solves. The rows against predicted agents keep every stage (walkers move
+faster). At N = 12 a QP then holds half the rows (700 of 1400) and PIQP takes half the time.
+
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
 given the equalities, the coupling rows and the variable bounds separately; about 20
@@ -63,6 +75,7 @@ from .ocp import (COUPLINGS, PAIR_DISTANCE, PAIR_DROPPED, OcpSolution, coupling_
 
 STATUS_SOLVED = ("solved", "solved inaccurate")
 DROPPED_ROW = 1e6  # a pair's row without g_h (local classes): satisfied by this much, screened out
+STRIDE_DENSE_DISTANCE = 0.2  # [m] a row off the stride this near its bound is in the QP
 PATIENT_STEPS = 3  # a patient solve (the retry before a fallback) takes this many times the steps
 
 
@@ -189,6 +202,9 @@ class SqpRtiOcp:
         self._slack_sign = 1.0 if coupling == "distance" else -1.0
         self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)  # predicted agents' (ocp.obstacle_margins)
         self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, T)
+        k = np.arange(1, T + 1)  # the players' rows of stages off the stride (``rti_row_stride``)
+        off = ((k - 1) % game.rti_row_stride != 0) & (k != T)
+        self._off_stride = off[None, :] if off.any() else None
         self._full_margin = game.min_distance if coupling == "distance" else beta_r
         self.qp_solver = game.rti_qp_solver
         if self.qp_solver == "osqp":
@@ -467,13 +483,21 @@ class SqpRtiOcp:
         (c, ji, jj, bound), obs = values
         screen = self.game.rti_screen_distance
         # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
-        if self.coupling == "distance":
-            keep = np.sqrt(c) - np.sqrt(bound) < screen
+        if self.coupling == "distance":  # how far each row is satisfied [m]
+            sat = np.sqrt(c) - np.sqrt(bound)
         else:
-            keep = bound - c < screen
+            sat = bound - c
             if self._modes is not None:  # a pair's distance row (local classes), in metres
                 d = self._modes == PAIR_DISTANCE
-                keep[d] = np.sqrt(np.maximum(-c[d], 0.0)) - np.sqrt(-bound[d]) < screen
+                sat[d] = np.sqrt(np.maximum(-c[d], 0.0)) - np.sqrt(-bound[d])
+        keep = sat < screen
+        if self._off_stride is not None:  # rows off the stride: in the QP only when near their bound
+            near = sat < STRIDE_DENSE_DISTANCE
+            dense = near.copy()  # ... or a stage next to one that is (within the stride)
+            for shift in range(1, self.game.rti_row_stride):
+                dense[:, shift:] |= near[:, :-shift]
+                dense[:, :-shift] |= near[:, shift:]
+            keep &= ~self._off_stride | dense
         P_ = len(self.pairs)
         ent = np.empty((P_, T, 5))
         ent[..., 0:2], ent[..., 2:4], ent[..., 4] = ji, jj, self._slack_sign
