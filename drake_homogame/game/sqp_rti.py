@@ -43,7 +43,8 @@ r = 1 m, against the 0.2 m those rows have to spare. Thinned near their bound, r
 as they get violated chase each other from stage to stage (converged 5 cm inside); without
 the s stages round them, a step's violation moves to the next stage left out: at N = 12
 7 times the failed solves. The rows against predicted agents keep every stage (walkers move
-faster). At N = 12 a QP then holds half the rows (700 of 1400) and PIQP takes half the time.
+faster). At N = 12 a QP then holds half the rows (700 of 1400), and the game's time a tick
+halves (README, Table II).
 
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
