@@ -6,7 +6,7 @@ import pytest
 from drake_homogame.diagram import simulate
 from drake_homogame.game.baseline import BaselineGame
 from drake_homogame.game.sqp_rti import SqpRtiOcp
-from drake_homogame.metrics import compute_metrics
+from drake_homogame.metrics import compute_metrics, pair_distances
 
 
 def _iterate(rti, x0, refs, guess, n):
@@ -31,15 +31,28 @@ def _part_way(scenario, fraction):
     return x, plan
 
 
+def _pair_distances(states):
+    """Each pair's distance at stages 1..T of an OCP's states (N, T+1, 3): (pairs, T), in the
+    order of ``metrics.pairs`` (that of a distance-coupled OCP's rows)."""
+    return pair_distances(states[:, 1:].transpose(1, 0, 2)).T
+
+
+def _about_to_meet(scenario):
+    """The robots 0.3 of the way to their goals: in the crossing, about to meet."""
+    from drake_homogame.scenarios import along_straight_lines
+
+    x0 = np.array([a.start for a in scenario.agents], float)
+    x0[:, :2] = along_straight_lines(scenario.agents, 0.3)
+    return x0
+
+
 @pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
 def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
     crossing.game.rti_qp_solver = qp_solver
     crossing.game.rti_row_stride = 1        # every stage's row: SNOPT's problem
     crossing.game.solver = "snopt"
     game = BaselineGame(crossing)           # SNOPT
-    x0 = np.array([a.start for a in crossing.agents])
-    goals = np.array([a.goal for a in crossing.agents])
-    x0[:, :2] += 0.3 * (goals - x0[:, :2])  # the robots about to meet: separation is active
+    x0 = _about_to_meet(crossing)            # separation is active
     refs = game.references(x0)
     guess = game.ocp.guess_from_references(x0, refs)
     crossing.game.major_feasibility_tolerance = 1e-6
@@ -187,18 +200,11 @@ def test_screened_rows_leave_the_step_unchanged():
     np.testing.assert_allclose(screened.states, full.states, atol=1e-3)  # a row lost: 0.2 m
 
 
-def _pair_distances(states):
-    i, j = np.triu_indices(states.shape[0], 1)
-    return np.linalg.norm(states[i, 1:, :2] - states[j, 1:, :2], axis=-1)  # (pairs, T)
-
-
 def test_rows_off_the_stride_stay_out_of_the_qp_and_every_stage_keeps_its_distance(crossing):
     """rti_row_stride = 3: rows well clear of their bound are in the QP at stages 1, 4, 7, ...
     and T only, yet the iterated solution keeps every stage's pair min_distance apart, at the
     cost of the solution with every row (the crossing about to meet: rows active)."""
-    x0 = np.array([a.start for a in crossing.agents])
-    goals = np.array([a.goal for a in crossing.agents])
-    x0[:, :2] += 0.3 * (goals - x0[:, :2])
+    x0 = _about_to_meet(crossing)
     refs = BaselineGame(crossing).references(x0)
     solutions, kept = {}, {}
     for stride in (1, 3):
@@ -218,9 +224,7 @@ def test_rows_near_their_bound_keep_every_stage_and_rows_clear_of_it_only_the_st
     clear of it only at stages 1, 4, ..., T, one farther (screened) at none."""
     crossing.game.rti_row_stride = 3
     rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
-    x0 = np.array([a.start for a in crossing.agents])
-    goals = np.array([a.goal for a in crossing.agents])
-    x0[:, :2] += 0.3 * (goals - x0[:, :2])
+    x0 = _about_to_meet(crossing)
     refs = BaselineGame(crossing).references(x0)
     X, U = rti.guess_from_references(x0, refs)
     seen = {}

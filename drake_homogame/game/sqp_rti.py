@@ -203,8 +203,9 @@ class SqpRtiOcp:
         self._slack_sign = 1.0 if coupling == "distance" else -1.0
         self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)  # predicted agents' (ocp.obstacle_margins)
         self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, T)
+        self._row_stride = game.rti_row_stride
         k = np.arange(1, T + 1)  # the players' rows of stages off the stride (``rti_row_stride``)
-        off = ((k - 1) % game.rti_row_stride != 0) & (k != T)
+        off = ((k - 1) % self._row_stride != 0) & (k != T)
         self._off_stride = off[None, :] if off.any() else None
         self._full_margin = game.min_distance if coupling == "distance" else beta_r
         self.qp_solver = game.rti_qp_solver
@@ -495,7 +496,7 @@ class SqpRtiOcp:
         if self._off_stride is not None:  # rows off the stride: in the QP only when near their bound
             near = sat < STRIDE_DENSE_DISTANCE
             dense = near.copy()  # ... or a stage next to one that is (within the stride)
-            for shift in range(1, self.game.rti_row_stride):
+            for shift in range(1, self._row_stride):
                 dense[:, shift:] |= near[:, :-shift]
                 dense[:, :-shift] |= near[:, shift:]
             keep &= ~self._off_stride | dense
