@@ -17,6 +17,7 @@ from pathlib import Path
 from . import interrupt
 from .config import CONTROLLERS, DEFAULT_SCENARIO, REPO_DIAGRAMS, ScenarioError, load_scenario, shipped_file
 from .config import scenario_path as resolve_scenario
+SEEDED_BENCHMARKS = ("table1", "stress", "walkers", "ablations")  # benchmark --first-seed
 RENDERED_FORMATS = ("png", "svg", "pdf")  # homogame diagram --out: drawn by Graphviz's dot
 PRESET_HELP = ("apply a named configuration from diagrams/presets/ (or a file) before any --set, "
                "e.g. paper: the method as published")
@@ -442,6 +443,9 @@ def cmd_benchmark(args) -> int:
         raise ScenarioError(f"--trials: must be positive, got {args.trials_all}")
     if args.workers < 1:
         raise ScenarioError(f"--workers: must be positive, got {args.workers}")
+    if args.first_seed != 0 and args.which not in SEEDED_BENCHMARKS:
+        raise ScenarioError(f"--first-seed: only {', '.join(SEEDED_BENCHMARKS)} take it, "
+                            f"not {args.which}; got {args.first_seed}")
     if any(n < 2 for n in args.agents):
         raise ScenarioError(f"--agents: need at least 2 agents, got {args.agents}")
     out = Path(args.out or f"out/benchmark_{args.which}")
@@ -461,7 +465,8 @@ def cmd_benchmark(args) -> int:
         r = evaluation.run_irrational(resolve_scenario("irrational_crossing"), out,
                                       controllers=args.controllers, **common)
     elif args.which == "stress":
-        r = evaluation.run_stress(args.trials, args.agents, out, time_limit=args.time_limit, **common)
+        r = evaluation.run_stress(args.trials, args.agents, out, time_limit=args.time_limit,
+                                  first_seed=args.first_seed, **common)
     elif args.which == "timing":
         r = evaluation.run_timing(args.trials, args.agents, out, time_limit=args.time_limit or 10.0,
                                   solvers=args.solvers, **common)
@@ -606,7 +611,7 @@ def build_parser() -> argparse.ArgumentParser:
     bm.add_argument("--resume", action="store_true", help="keep finished runs of an interrupted sweep")
     bm.add_argument("--time-limit", type=float, help="override every run's simulated time limit [s]")
     bm.add_argument("--first-seed", type=int, default=0,
-                    help="table1, walkers, ablations: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
+                    help="table1, stress, walkers, ablations: seeds FIRST_SEED .. FIRST_SEED + trials - 1 (default 0)")
     bm.add_argument("--solver", choices=["snopt", "ipopt", "sqp-rti"],
                     help="table1, stress, irrational, walkers, ablations, congestion: the games' solver "
                          "(default: the scenario's, SQP-RTI)")

@@ -185,6 +185,10 @@ class GameConfig:
     pair's stages that are not) is in the QP only at every stride-th stage (k = 1, 1 + s, ...,
     and k = T); the check after the step still covers every stage (1: every stage, the
     paper's problem; 3, the default, about halves the game's time a tick at N = 10-12).
+    ``rti_fine_stages`` and ``rti_tail_step`` (issue 17): the QP has a stage on every step up
+    to k = rti_fine_stages, then on every tail_step-th (``sqp_rti.qp_stage_times``; the tail's
+    controls held that many steps); the plan it returns, and the check, are on every step
+    (tail_step 1: the paper's problem; 2 after 10, the default: 25 QP stages, not 40).
     """
 
     solver: str = "sqp-rti"
@@ -205,6 +209,8 @@ class GameConfig:
     rti_early_exit: bool = True
     rti_screen_distance: float = 1.5
     rti_row_stride: int = 3
+    rti_fine_stages: int = 10
+    rti_tail_step: int = 2
     rti_min_contraction: float = 0.5
     rti_give_up_violation: float = 1.0
     replay_tolerance: float = 0.1
@@ -662,6 +668,8 @@ def validate_scenario(scenario: Scenario) -> Scenario:
     game = scenario.game
     if game.parallel_candidates < 0:
         raise ScenarioError(f"game.parallel_candidates: must be 0 or more, got {game.parallel_candidates}")
+    if game.rti_fine_stages < 0:
+        raise ScenarioError(f"game.rti_fine_stages: must be 0 or more, got {game.rti_fine_stages}")
     if game.rti_retry_steps < 0:
         raise ScenarioError(f"game.rti_retry_steps: must be 0 or more, got {game.rti_retry_steps}")
     if game.replay_tolerance < 0:
@@ -680,7 +688,7 @@ def validate_scenario(scenario: Scenario) -> Scenario:
                   "ipopt_max_iter", "ipopt_tol", "rti_iterations", "rti_slack_penalty",
                   "rti_qp_tolerance", "rti_qp_max_iter", "rti_violation_tolerance",
                   "rti_screen_distance", "rti_min_contraction", "rti_give_up_violation",
-                  "rti_row_stride"):
+                  "rti_row_stride", "rti_tail_step"):
         _require_positive(getattr(game, field), f"game.{field}")
     orca = scenario.orca
     for field in ("radius", "tracking_error", "tracking_time", "time_horizon", "neighbor_dist",

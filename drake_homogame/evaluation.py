@@ -451,14 +451,21 @@ def run_irrational(scenario_path, out: Path, controllers=("homotopy", "baseline"
     return {"markdown": md, "results": results}
 
 
+def stress_jobs(trials: int, agent_counts, time_limit=None, solver=None, first_seed: int = 0) -> list:
+    """The homotopy controller's runs of ``run_stress``: seeds first_seed .. first_seed +
+    trials - 1 at each agent count."""
+    return [{"kind": "run", "controller": "homotopy", "agents": n, "seed": first_seed + t,
+             "time_limit": time_limit, **({"solver": solver} if solver else {})}
+            for n in agent_counts for t in range(trials)]
+
+
 def run_stress(trials: int, agent_counts, out: Path, workers: int = 1, scheduler=None,
-               resume=False, time_limit=None, progress=True, solver=None, overrides=()) -> dict:
+               resume=False, time_limit=None, progress=True, solver=None, overrides=(),
+               first_seed: int = 0) -> dict:
     """The homotopy controller on many seeded scenarios: crashes (must be 0), collisions,
     timeouts and solver fallbacks, with every failing seed listed."""
     out = Path(out)
-    jobs = [{"kind": "run", "controller": "homotopy", "agents": n, "seed": t, "time_limit": time_limit,
-             **({"solver": solver} if solver else {})}
-            for n in agent_counts for t in range(trials)]
+    jobs = stress_jobs(trials, agent_counts, time_limit, solver, first_seed)
     results = execute(jobs, out / "results.jsonl", workers, scheduler, resume, progress, "stress", overrides)
     report = {}
     for n in agent_counts:

@@ -81,6 +81,8 @@ def test_ctrl_c_stops_a_sweep_and_resume_finishes_it(tmp_path):
     (["run", "--html", "."], "--html: . is a folder; give a file name"),
     (["run", "--mcap", "."], "--mcap: . is a folder; give a file name"),
     (["plot", "no_such_run"], "RUN_DIR: no such folder 'no_such_run'"),
+    (["benchmark", "timing", "--first-seed", "5"],
+     "--first-seed: only table1, stress, walkers, ablations take it, not timing; got 5"),
 ])
 def test_bad_options_get_exit_2_and_one_line(capsys, tmp_path, args, message):
     assert main(args + ["--out", str(tmp_path / "o")]) == 2

@@ -68,6 +68,8 @@ BAD = [
     (TWO + "control: {horizon: 2.5}\n", "control.horizon: expected an integer, got 2.5"),
     (TWO + "game: {rti_screen_distance: 0}\n", "game.rti_screen_distance: must be positive, got 0.0"),
     (TWO + "game: {rti_retry_steps: -1}\n", "game.rti_retry_steps: must be 0 or more, got -1"),
+    (TWO + "game: {rti_tail_step: 0}\n", "game.rti_tail_step: must be positive, got 0"),
+    (TWO + "game: {rti_fine_stages: -2}\n", "game.rti_fine_stages: must be 0 or more, got -2"),
     (TWO + "game: {replay_tolerance: -0.1}\n", "game.replay_tolerance: must be 0 or more, got -0.1"),
     (TWO + "game: {rti_give_up_violation: -0.5}\n", "game.rti_give_up_violation: must be positive, got -0.5"),
     (TWO.replace("start: [0.0, 0.0, 0.0]", "start: [0.0, 0.0]"), "agents[0].start: expected [x, y, theta], got [0.0, 0.0]"),
@@ -128,7 +130,7 @@ def test_the_paper_preset_is_the_published_method():
     assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
         "planner.others=snapshot", "planner.neighbours=20", "homotopy.selection=potential", "homotopy.free_candidate=false",
         "homotopy.goal_turn=false", "homotopy.conflict_delay=false", "prediction.mode=player", "game.fallback=brake",
-        "game.recovery_ramp=top-speed", "game.rti_row_stride=1"])
+        "game.recovery_ramp=top-speed", "game.rti_row_stride=1", "game.rti_tail_step=1"])
 
 
 def test_a_missing_preset_names_the_known_ones(capsys):

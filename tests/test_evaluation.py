@@ -50,6 +50,11 @@ def test_resume_redoes_only_the_missing_runs(tmp_path):
     assert len(evaluation.load_results(path)) == 2
 
 
+def test_stress_runs_its_seeds_from_first_seed():
+    jobs = evaluation.stress_jobs(2, [8, 10], first_seed=50)
+    assert [(j["agents"], j["seed"]) for j in jobs] == [(8, 50), (8, 51), (10, 50), (10, 51)]
+
+
 def test_results_do_not_depend_on_the_number_of_workers(tmp_path):
     jobs = evaluation.table1_jobs(2, 3, FAST, time_limit=6.0)
     one = evaluation.execute(jobs, tmp_path / "one.jsonl", workers=1, progress=False)

@@ -251,7 +251,7 @@ def test_a_candidate_left_unsolved_could_not_have_won(crossing, robots):
     if robots > 3:  # six on a ring, bound for the opposite side: their straight lines meet
         crossing = load_scenario_text(_ring(robots, 3.0, 30.0))
     c, checked = crossing.control, 0
-    for fraction in ((0.0, 0.2, 0.3) if robots == 3 else (0.1, 0.2)):
+    for fraction in ((0.0, 0.2, 0.25, 0.28, 0.3) if robots == 3 else (0.1, 0.2)):
         x, goals = _mid_crossing(crossing, fraction)
         plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
         game = HomotopyGame(crossing)

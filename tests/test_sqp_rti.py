@@ -5,7 +5,7 @@ import pytest
 
 from drake_homogame.diagram import simulate
 from drake_homogame.game.baseline import BaselineGame
-from drake_homogame.game.sqp_rti import SqpRtiOcp
+from drake_homogame.game.sqp_rti import SqpRtiOcp, qp_stage_times
 from drake_homogame.metrics import compute_metrics, pair_distances
 
 
@@ -46,10 +46,24 @@ def _about_to_meet(scenario):
     return x0
 
 
+def _converged_about_to_meet(scenario, field, values):
+    """The distance-coupled crossing about to meet, iterated 15 steps from its references with
+    ``game.<field>`` set to each of ``values``: x0, {value: (solution, the OCP's last_rows)}."""
+    x0 = _about_to_meet(scenario)
+    refs = BaselineGame(scenario).references(x0)
+    solved = {}
+    for value in values:
+        setattr(scenario.game, field, value)
+        rti = SqpRtiOcp(3, scenario.control, scenario.limits, scenario.weights, scenario.game, "distance")
+        solved[value] = (_iterate(rti, x0, refs, rti.guess_from_references(x0, refs), 15), rti.last_rows)
+    return x0, solved
+
+
 @pytest.mark.parametrize("qp_solver", ["piqp", "osqp"])
 def test_iterated_rti_converges_to_the_snopt_solution(crossing, qp_solver):
     crossing.game.rti_qp_solver = qp_solver
-    crossing.game.rti_row_stride = 1        # every stage's row: SNOPT's problem
+    crossing.game.rti_row_stride = 1        # every stage's row, on every step: SNOPT's problem
+    crossing.game.rti_tail_step = 1
     crossing.game.solver = "snopt"
     game = BaselineGame(crossing)           # SNOPT
     x0 = _about_to_meet(crossing)            # separation is active
@@ -204,15 +218,9 @@ def test_rows_off_the_stride_stay_out_of_the_qp_and_every_stage_keeps_its_distan
     """rti_row_stride = 3: rows well clear of their bound are in the QP at stages 1, 4, 7, ...
     and T only, yet the iterated solution keeps every stage's pair min_distance apart, at the
     cost of the solution with every row (the crossing about to meet: rows active)."""
-    x0 = _about_to_meet(crossing)
-    refs = BaselineGame(crossing).references(x0)
-    solutions, kept = {}, {}
-    for stride in (1, 3):
-        crossing.game.rti_row_stride = stride
-        rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
-        solutions[stride] = _iterate(rti, x0, refs, rti.guess_from_references(x0, refs), 15)
-        kept[stride] = rti.last_rows[0]
-    assert kept[3] < 0.8 * kept[1]
+    _, solved = _converged_about_to_meet(crossing, "rti_row_stride", (1, 3))
+    solutions = {stride: sol for stride, (sol, _) in solved.items()}
+    assert solved[3][1][0] < 0.8 * solved[1][1][0]   # rows in the QP
     d = _pair_distances(solutions[3].states)
     assert d.min() == pytest.approx(crossing.game.min_distance, abs=5e-3)  # active, and kept
     assert solutions[3].cost == pytest.approx(solutions[1].cost, rel=1e-3)
@@ -223,6 +231,7 @@ def test_rows_near_their_bound_keep_every_stage_and_rows_clear_of_it_only_the_st
     the linearization point is in the QP with its pair's two stages either side, one 0.2-1.5 m
     clear of it only at stages 1, 4, ..., T, one farther (screened) at none."""
     crossing.game.rti_row_stride = 3
+    crossing.game.rti_tail_step = 1         # a QP stage on every step (the tail: its own test)
     rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
     x0 = _about_to_meet(crossing)
     refs = BaselineGame(crossing).references(x0)
@@ -248,6 +257,32 @@ def test_rows_near_their_bound_keep_every_stage_and_rows_clear_of_it_only_the_st
     np.testing.assert_array_equal(seen["keep"], ~screened & (around | on_stride))
 
 
+def test_the_qp_has_a_stage_on_every_step_up_to_rti_fine_stages_then_every_tail_step():
+    np.testing.assert_array_equal(qp_stage_times(40, 10, 2), np.r_[0:11, 12:41:2])
+    np.testing.assert_array_equal(qp_stage_times(9, 4, 2), [0, 1, 2, 3, 4, 6, 8, 9])  # and the end
+    np.testing.assert_array_equal(qp_stage_times(40, 10, 1), np.arange(41))   # the paper's OCP
+    np.testing.assert_array_equal(qp_stage_times(5, 10, 2), np.arange(6))
+
+
+def test_the_horizons_tail_holds_each_control_two_steps_and_keeps_every_steps_distance(crossing):
+    """rti_tail_step = 2 after rti_fine_stages = 10, at the crossing about to meet (rows
+    active): the QP has a stage every other step in the tail, yet the plan is on every step:
+    each tail control held two steps, the states the controls' exact rollout, every step's
+    pairs min_distance apart (to 5 mm, between the QP's stages), and the cost of the plan
+    solved with a stage on every step."""
+    from drake_homogame.dynamics import rollout
+
+    x0, solved = _converged_about_to_meet(crossing, "rti_tail_step", (1, 2))
+    solutions = {tail: sol for tail, (sol, _) in solved.items()}
+    assert solved[2][1][1] == 3 * 25 and solved[1][1][1] == 3 * 40   # rows: 10 stages, 15 of two steps
+    X, U = solutions[2].states, solutions[2].commands
+    assert X.shape == (3, 41, 3) and U.shape == (3, 40, 2)
+    np.testing.assert_array_equal(U[:, 10::2], U[:, 11::2])
+    np.testing.assert_allclose(rollout(x0, U, crossing.control.dt), X, atol=1e-3)
+    assert _pair_distances(X).min() == pytest.approx(crossing.game.min_distance, abs=5e-3)
+    assert solutions[2].cost == pytest.approx(solutions[1].cost, rel=1e-2)
+
+
 def test_simulate_stops_its_worker_processes(crossing):
     import multiprocessing
 
@@ -267,7 +302,8 @@ def test_a_qp_with_every_coupling_row_screened_out_still_solves(crossing):
     x0 = np.array([[0.0, 0.0, 0.0], [0.0, 20.0, 0.0]])   # 20 m apart, side by side
     refs = np.stack([np.column_stack([np.linspace(0, 2, T + 1), np.full(T + 1, y)]) for y in (0.0, 20.0)])
     sol = rti.solve(x0, refs, *rti.guess_from_references(x0, refs))
-    assert rti.last_rows == (0, 2 * T)
+    stages = len(qp_stage_times(T, crossing.game.rti_fine_stages, crossing.game.rti_tail_step)) - 1
+    assert rti.last_rows == (0, 2 * stages)
     assert sol.success and sol.states[0, -1, 0] > 1.5   # drives along its reference
 
 

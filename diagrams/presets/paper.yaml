@@ -16,4 +16,4 @@
 planner: {others: snapshot, neighbours: 20}
 homotopy: {selection: potential, free_candidate: false, goal_turn: false, conflict_delay: false}
 prediction: {mode: player}
-game: {fallback: brake, recovery_ramp: top-speed, rti_row_stride: 1}
+game: {fallback: brake, recovery_ramp: top-speed, rti_row_stride: 1, rti_tail_step: 1}

@@ -46,6 +46,16 @@ the s stages round them, a step's violation moves to the next stage left out: at
 faster). At N = 12 a QP then holds half the rows (700 of 1400), and the game's time a tick
 halves (README, Table II).
 
+A coarser tail (``game.rti_fine_stages`` = f, ``rti_tail_step`` = m; ``qp_stage_times``):
+the QP has a stage on every step k <= f, then every m-th, each tail control held over its m
+steps and standing for their tracking terms (their weights and references lumped onto it).
+The plan is returned on every step (``_on_every_step``: the exact zero-order-hold step from
+the QP stage before, so the states are the controls' rollout), and the check after a step
+is on every step. Between two tail stages robots lose at most r - sqrt(r^2 - (d/2)^2), d <=
+2 v_max m dt (0.6 cm at m = 2); the stride counts QP stages, so a clear row is in the tail's
+QP every 6 steps (d <= 0.66 m: 5.6 cm of the 0.2 m it has to spare). At N = 12 the QP has
+25 stages instead of 40, and a QP takes half the time (README, Table II).
+
 QP solvers (``game.rti_qp_solver``), picked by measurement on the QPs of the homotopy game
 (``homogame benchmark timing``): ``piqp`` (default), a sparse proximal interior-point method
 given the equalities, the coupling rows and the variable bounds separately; about 20
@@ -68,7 +78,7 @@ import osqp
 from scipy import sparse
 
 from ..config import ControlConfig, GameConfig, LimitsConfig, WeightsConfig
-from ..dynamics import unicycle_step_with_jacobians
+from ..dynamics import unicycle_step, unicycle_step_with_jacobians
 from .ocp import (COUPLINGS, PAIR_DISTANCE, PAIR_DROPPED, OcpSolution, coupling_margins,
                   distance_constraint_values, pair_modes,
                   guess_from_references, homotopy_constraint_values, obstacle_intrusion,
@@ -78,6 +88,17 @@ STATUS_SOLVED = ("solved", "solved inaccurate")
 DROPPED_ROW = 1e6  # a pair's row without g_h (local classes): satisfied by this much, screened out
 STRIDE_DENSE_DISTANCE = 0.2  # [m] a row off the stride this near its bound is in the QP
 PATIENT_STEPS = 3  # a patient solve (the retry before a fallback) takes this many times the steps
+
+
+def qp_stage_times(horizon: int, fine_stages: int, tail_step: int) -> np.ndarray:
+    """The steps k_0 = 0 < ... < k_T = horizon at which the QP has stages: every step up to
+    ``fine_stages``, then every ``tail_step``-th (``game.rti_fine_stages``, ``rti_tail_step``),
+    and the horizon's end. tail_step 1: every step (the OCP of eq. potential_nom as posed)."""
+    fine = min(max(fine_stages, 0), horizon) if tail_step > 1 else horizon
+    ks = list(range(fine + 1)) + list(range(fine + tail_step, horizon + 1, tail_step))
+    if ks[-1] != horizon:
+        ks.append(horizon)
+    return np.array(ks, int)
 
 
 class SqpRtiOcp:
@@ -90,8 +111,17 @@ class SqpRtiOcp:
         if coupling not in COUPLINGS:
             raise ValueError(f"coupling: unknown {coupling!r} (choose from {COUPLINGS})")
         N = self.num_agents = num_agents
-        T = self.horizon = control.horizon
+        self.horizon = control.horizon
         self.dt = control.dt
+        # the QP's stages (``qp_stage_times``): k_0 = 0 < k_1 < ... < k_T = horizon
+        self._ks = qp_stage_times(control.horizon, game.rti_fine_stages, game.rti_tail_step)
+        T = self._stages = len(self._ks) - 1  # from here on, T counts the QP's stages
+        self._dt_q = control.dt * np.diff(self._ks)  # each QP step's length
+        self._kq = self._ks[1:] - 1  # the column of QP stage j >= 1 in (..., horizon) arrays
+        # step k holds QP stage _interval[k]'s control; _lump[j, k]: stage k lumps into QP stage j
+        self._interval = np.searchsorted(self._ks, np.arange(self.horizon), side="right") - 1
+        self._lump = (np.searchsorted(self._ks, np.arange(self.horizon + 1))[None, :]
+                      == np.arange(T + 1)[:, None]).astype(float)  # (T+1, horizon+1)
         self.weights, self.limits, self.coupling = weights, limits, coupling
         self.game = game
         self.beta_r, self.epsilon = beta_r, epsilon
@@ -110,7 +140,7 @@ class SqpRtiOcp:
         self._obs_o = np.array([o for _, o, _ in self.obstacle_rows], int)
         self._obs_distance = np.array([k == "distance" for _, _, k in self.obstacle_rows], bool)
         self._absent = self._modes = None  # this solve's local classes (``solve``'s ``absent``)
-        self._obstacle_margin = (np.full(T, game.min_distance) if obstacle_margin is None
+        self._obstacle_margin = (np.full(self.horizon, game.min_distance) if obstacle_margin is None
                                  else np.asarray(obstacle_margin, float))
         nxu = 3 * (T + 1) + 2 * T
         self.nx = N * nxu
@@ -120,16 +150,20 @@ class SqpRtiOcp:
 
         # Cost: 0.5 z'Pz + q'z. Positions tracked (terminal weight at k = T), effort on u,
         # an L1 penalty on the slacks; a tiny diagonal keeps P positive definite.
+        # A QP stage of the tail stands for the fine stages it lumps (their weights and
+        # references summed onto it) and holds its control over its fine steps.
         diag = np.full(self.nz, 1e-8)
-        wk = np.tile([weights.w_x, weights.w_y], (T + 1, 1))
+        wk = np.tile([weights.w_x, weights.w_y], (self.horizon + 1, 1))
         wk[-1] = weights.w_terminal
-        self._wk = wk
+        self._wk = wk  # per fine stage
+        wq = self._lump @ wk
+        held = np.diff(self._ks)
         for i in range(N):
             X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
-            diag[X[:, :2].reshape(-1)] += 2.0 * wk.reshape(-1)
+            diag[X[:, :2].reshape(-1)] += 2.0 * wq.reshape(-1)
             U = self._u_base[i] + np.arange(2 * T).reshape(T, 2)
-            diag[U[:, 0]] += 2.0 * weights.w_v
-            diag[U[:, 1]] += 2.0 * weights.w_omega
+            diag[U[:, 0]] += 2.0 * weights.w_v * held
+            diag[U[:, 1]] += 2.0 * weights.w_omega * held
         self._P = sparse.diags(diag).tocsc()
         self._position_index = np.stack([self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)[:, :2]
                                          for i in range(N)])  # z index of p^i_k, (N, T+1, 2)
@@ -201,8 +235,8 @@ class SqpRtiOcp:
         self._u[rs:] = np.inf
         # Coupling signs: distance rows are "J p + s >= rhs", homotopy rows "J p - s <= rhs".
         self._slack_sign = 1.0 if coupling == "distance" else -1.0
-        self._ramp = limits.v_max * self.dt * np.arange(1, T + 1)  # predicted agents' (ocp.obstacle_margins)
-        self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, T)
+        self._ramp = limits.v_max * self.dt * np.arange(1, self.horizon + 1)  # predicted agents' (ocp.obstacle_margins)
+        self._pair_ramp = recovery_ramps(game.recovery_ramp, limits, self.dt, self.horizon)
         self._row_stride = game.rti_row_stride
         k = np.arange(1, T + 1)  # the players' rows of stages off the stride (``rti_row_stride``)
         off = ((k - 1) % self._row_stride != 0) & (k != T)
@@ -244,10 +278,11 @@ class SqpRtiOcp:
         # CSR: the screened row sets are row slices
         self._G, self._G_entries = block((rows >= rp) & (rows < rs), rp, rs - rp, sparse.csr_matrix)
         x_l, x_u = np.full(self.nz, -np.inf), np.full(self.nz, np.inf)
+        T = self._stages
         for i in range(self.num_agents):
-            U = self._u_base[i] + np.arange(2 * self.horizon)
-            x_l[U], x_u[U] = self._l[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)], \
-                self._u[ru + 2 * self.horizon * i:ru + 2 * self.horizon * (i + 1)]
+            U = self._u_base[i] + np.arange(2 * T)
+            x_l[U], x_u[U] = self._l[ru + 2 * T * i:ru + 2 * T * (i + 1)], \
+                self._u[ru + 2 * T * i:ru + 2 * T * (i + 1)]
         x_l[self.nx:] = 0.0
         self._x_bounds = (x_l, x_u)
         self._P_diag = self._P.diagonal()
@@ -321,19 +356,42 @@ class SqpRtiOcp:
 
     # --- layout helpers ---------------------------------------------------------------
     def _pack(self, X: np.ndarray, U: np.ndarray, slack=None) -> np.ndarray:
+        """z of the QP-stage plan (N, T_q+1, 3), (N, T_q, 2)."""
         z = np.zeros(self.nz)
+        T = self._stages
         for i in range(self.num_agents):
             z[self._x_base[i]:self._u_base[i]] = X[i].reshape(-1)
-            z[self._u_base[i]:self._u_base[i] + 2 * self.horizon] = U[i].reshape(-1)
+            z[self._u_base[i]:self._u_base[i] + 2 * T] = U[i].reshape(-1)
         if slack is not None:
             z[self.nx:] = slack
         return z
 
     def _unpack(self, z: np.ndarray):
-        T = self.horizon
+        """The QP-stage plan of z (``_pack``'s inverse)."""
+        T = self._stages
         X = np.stack([z[self._x_base[i]:self._u_base[i]].reshape(T + 1, 3) for i in range(self.num_agents)])
         U = np.stack([z[self._u_base[i]:self._u_base[i] + 2 * T].reshape(T, 2) for i in range(self.num_agents)])
         return X, U
+
+    def _on_qp_stages(self, X: np.ndarray, U: np.ndarray):
+        """A plan on every step (N, horizon+1, 3), (N, horizon, 2) at the QP's stages: its
+        states there and the control each QP step holds (the fine control it starts with)."""
+        return X[:, self._ks], U[:, self._ks[:-1]]
+
+    def _on_every_step(self, X: np.ndarray, U: np.ndarray):
+        """A QP-stage plan on every step: each control held over its fine steps, the states
+        between QP stages by the exact step from the stage before (``unicycle_step``, zero-
+        order hold: on the QP's linearized dynamics where the QP's states are)."""
+        if self._stages == self.horizon:
+            return X, U
+        j = self._interval
+        Uf = U[:, j]
+        Xf = np.empty((X.shape[0], self.horizon + 1, 3))
+        Xf[:, self._ks] = X
+        between = np.setdiff1d(np.arange(self.horizon + 1), self._ks)
+        jb = j[between]
+        Xf[:, between] = unicycle_step(X[:, jb], U[:, jb], (between - self._ks[jb]) * self.dt)
+        return Xf, Uf
 
     def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: np.ndarray):
         """All pairs at once: constraint values c (P, T), Jacobians wrt p_i, p_j (P, T, 2), and
@@ -461,15 +519,21 @@ class SqpRtiOcp:
         return self.coupling_values(X, references, margins), obs
 
     def _step(self, x_init, references, Xb, Ub, margins, values=None):
-        """One QP step around (Xb, Ub); ``values``: ``_values`` at Xb, if known."""
-        N, T = self.num_agents, self.horizon
+        """One QP step around (Xb, Ub), on every step; ``values``: ``_values`` at Xb, if known.
+        The QP is on its stages (``qp_stage_times``): the values there, the returned plan on
+        every step again (``_on_every_step``)."""
+        N, T = self.num_agents, self._stages
+        if values is None:
+            values = self._values(Xb, references, margins)
+        X_every, U_every = Xb, Ub
+        Xb, Ub = self._on_qp_stages(Xb, Ub)
         vals = self._vals
         l, u = self._l, self._u
         # initial state
         r0 = self._rows["init"]
         l[r0:r0 + 3 * N] = u[r0:r0 + 3 * N] = x_init.reshape(-1)
         # dynamics
-        nxt, jx, ju = unicycle_step_with_jacobians(Xb[:, :-1], Ub, self.dt)   # (N, T, 3, ...)
+        nxt, jx, ju = unicycle_step_with_jacobians(Xb[:, :-1], Ub, self._dt_q)   # (N, T, 3, ...)
         ent = np.empty((N, T, 3, 6))
         ent[..., 0] = 1.0
         ent[..., 1:4] = -jx
@@ -480,9 +544,9 @@ class SqpRtiOcp:
         l[rd:rd + 3 * N * T] = u[rd:rd + 3 * N * T] = rhs.reshape(-1)
         # coupling, every pair at once (rows pair-major, then k; entries p_i, p_j, slack)
         rp, rs = self._rows["pair"], self._rows["slack"]
-        if values is None:
-            values = self._values(Xb, references, margins)
+        kq = self._kq
         (c, ji, jj, bound), obs = values
+        c, ji, jj, bound = c[:, kq], ji[:, kq], jj[:, kq], bound[:, kq]
         screen = self.game.rti_screen_distance
         # screening: rows satisfied by more than rti_screen_distance metres stay out of the QP
         if self.coupling == "distance":  # how far each row is satisfied [m]
@@ -513,7 +577,7 @@ class SqpRtiOcp:
             l[rp:ro], u[rp:ro] = -np.inf, (bound - lin).reshape(-1)
         keep = keep.reshape(-1)
         if obs is not None:
-            co, jo, bo = obs
+            co, jo, bo = obs[0][:, kq], obs[1][:, kq], obs[2][:, kq]
             dist = self._obs_distance[:, None]
             keep_o = np.where(dist, np.sqrt(np.maximum(co, 0.0)) - np.sqrt(np.maximum(bo, 0.0)) < screen,
                               bo - co < screen)
@@ -526,15 +590,15 @@ class SqpRtiOcp:
             keep = np.concatenate([keep, keep_o.reshape(-1)])
         # references in the cost
         q = self._q.copy()
-        q[self._position_index] = -2.0 * self._wk * references
+        q[self._position_index] = -2.0 * (self._lump @ (self._wk * references))
         self.last_rows = (int(keep.sum()), keep.size)  # coupling rows in the QP / in all
         status, z = self._solve_qp(q, self._pack(Xb, Ub), keep)
         if z is None:
-            return status, Xb, Ub, None
+            return status, X_every, U_every, None
         X, U = self._unpack(z)
         U = np.clip(U, *self.limits.bounds())
         U[:, 0] = np.clip(U[:, 0], *self._u0_box)
-        return status, X, U, z[self.nx:]
+        return (status, *self._on_every_step(X, U), z[self.nx:])
 
     def guess_from_references(self, x_init: np.ndarray, references: np.ndarray):
         return guess_from_references(x_init, references, self.dt, self.limits)
