@@ -122,6 +122,10 @@ class SqpRtiOcp:
         self._interval = np.searchsorted(self._ks, np.arange(self.horizon), side="right") - 1
         self._lump = (np.searchsorted(self._ks, np.arange(self.horizon + 1))[None, :]
                       == np.arange(T + 1)[:, None]).astype(float)  # (T+1, horizon+1)
+        # the steps between QP stages, the QP stage each one follows and how long after it
+        self._between = np.setdiff1d(np.arange(self.horizon + 1), self._ks)
+        self._between_from = self._interval[self._between]
+        self._between_dt = (self._between - self._ks[self._between_from]) * control.dt
         self.weights, self.limits, self.coupling = weights, limits, coupling
         self.game = game
         self.beta_r, self.epsilon = beta_r, epsilon
@@ -157,7 +161,7 @@ class SqpRtiOcp:
         wk[-1] = weights.w_terminal
         self._wk = wk  # per fine stage
         wq = self._lump @ wk
-        held = np.diff(self._ks)
+        held = self._dt_q / control.dt  # fine steps each QP control is held for
         for i in range(N):
             X = self._x_base[i] + np.arange(3 * (T + 1)).reshape(T + 1, 3)
             diag[X[:, :2].reshape(-1)] += 2.0 * wq.reshape(-1)
@@ -384,14 +388,11 @@ class SqpRtiOcp:
         order hold: on the QP's linearized dynamics where the QP's states are)."""
         if self._stages == self.horizon:
             return X, U
-        j = self._interval
-        Uf = U[:, j]
         Xf = np.empty((X.shape[0], self.horizon + 1, 3))
         Xf[:, self._ks] = X
-        between = np.setdiff1d(np.arange(self.horizon + 1), self._ks)
-        jb = j[between]
-        Xf[:, between] = unicycle_step(X[:, jb], U[:, jb], (between - self._ks[jb]) * self.dt)
-        return Xf, Uf
+        jb = self._between_from
+        Xf[:, self._between] = unicycle_step(X[:, jb], U[:, jb], self._between_dt)
+        return Xf, U[:, self._interval]
 
     def coupling_values(self, X: np.ndarray, references: np.ndarray, margins: np.ndarray):
         """All pairs at once: constraint values c (P, T), Jacobians wrt p_i, p_j (P, T, 2), and
