@@ -28,27 +28,35 @@ def unicycle_derivatives(state: np.ndarray, command: np.ndarray) -> np.ndarray:
     return np.array([v * np.cos(theta), v * np.sin(theta), omega])
 
 
-def _sinc_and_derivative(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """sin(a)/a and its derivative, with a Taylor series near a = 0."""
-    a = np.asarray(a, dtype=float)
+def _sinc(a: np.ndarray):
+    """sin(a)/a, with a Taylor series near a = 0 (computed only where it is needed); also
+    (small, safe) for its derivative."""
     small = np.abs(a) < _SERIES_LIMIT
     safe = np.where(small, 1.0, a)
+    s = np.sin(safe) / safe
+    if np.any(small):
+        a2 = a * a
+        s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, s)
+    return s, (small, safe)
+
+
+def _sinc_derivative(a: np.ndarray, small, safe) -> np.ndarray:
+    """d/da sin(a)/a (``_sinc``'s terms), with a Taylor series near a = 0."""
     a2 = a * a
-    s = np.where(small, 1.0 - a2 / 6.0 + a2 * a2 / 120.0, np.sin(safe) / safe)
-    ds = np.where(small, -a / 3.0 + a * a2 / 30.0,
-                  (safe * np.cos(safe) - np.sin(safe)) / (safe * safe))
-    return s, ds
+    return np.where(small, -a / 3.0 + a * a2 / 30.0, (safe * np.cos(safe) - np.sin(safe)) / (safe * safe))
 
 
-def _step_terms(states, commands, dt):
-    """What the step and its Jacobians share: next states and the intermediate terms."""
+def _step_terms(states, commands, dt, derivative: bool = True):
+    """What the step and its Jacobians share: next states and the intermediate terms (the
+    sinc's derivative only with ``derivative``: the step alone does not need it)."""
     states = np.asarray(states, dtype=float)
     commands = np.asarray(commands, dtype=float)
     theta = states[..., 2]
     v = commands[..., 0]
     omega = commands[..., 1]
     a = 0.5 * omega * dt
-    s, ds = _sinc_and_derivative(a)
+    s, terms = _sinc(a)
+    ds = _sinc_derivative(a, *terms) if derivative else None
     phi = theta + a
     c, sn = np.cos(phi), np.sin(phi)
     dist = v * dt * s
@@ -61,7 +69,7 @@ def _step_terms(states, commands, dt):
 
 def unicycle_step(states: np.ndarray, commands: np.ndarray, dt: float) -> np.ndarray:
     """Exact zero-order-hold step of ``unicycle_derivatives``; arrays of shape (..., 3), (..., 2)."""
-    return _step_terms(states, commands, dt)[0]
+    return _step_terms(states, commands, dt, derivative=False)[0]
 
 
 def unicycle_step_with_jacobians(states: np.ndarray, commands: np.ndarray, dt: float):

@@ -25,12 +25,13 @@ def path_progress(path: np.ndarray, point: np.ndarray, s: np.ndarray | None = No
     path = np.asarray(path, dtype=float)
     if len(path) == 1:
         return 0.0
-    a, b = path[:-1], path[1:]
-    ab = b - a
+    a = path[:-1]
+    ab = path[1:] - a
     denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
-    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
-    closest = a + t[:, None] * ab
-    seg = int(np.argmin(np.linalg.norm(closest - point, axis=1)))
+    t = np.minimum(np.maximum(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0), 1.0)
+    off = a + t[:, None] * ab  # the closest point of each segment, then its offset from point
+    off -= point
+    seg = int(np.argmin(np.sqrt(np.einsum("ij,ij->i", off, off))))
     s = arc_lengths(path) if s is None else s
     return float(s[seg] + t[seg] * np.sqrt(denom[seg]))
 

@@ -16,6 +16,16 @@ def _solve(ocp, value, delay):
     return types.SimpleNamespace(cost=value)
 
 
+_NEXT_STARTED = threading.Event()
+
+
+def _solve_overlapping(ocp, value, waits):
+    """Task ``waits``: wait (at most 10 s) for the other to start; the other: start."""
+    if not waits:
+        _NEXT_STARTED.set()
+    return types.SimpleNamespace(cost=value, overlapped=_NEXT_STARTED.wait(10.0) if waits else None)
+
+
 def _serve(conn):
     while True:
         task = conn.recv()
@@ -52,14 +62,15 @@ def test_a_worker_keeps_the_sequential_results_even_when_a_bound_is_not_one():
 
 
 def test_a_task_excluded_while_a_worker_solves_it_is_not_waited_for_and_its_answer_dropped():
-    # the worker gets task 2 (slow) before task 1 is in; task 1's result then excludes it
-    tasks = [(10, 0.0), (1, 0.0), (5, 2.0)]
-    skip = _by_bound([-np.inf, -np.inf, 3.0])
+    # the worker solves task 1 while task 0 is solved here, then gets task 4 (slow) while
+    # task 3 is solved here; task 3's result then excludes it
+    tasks = [(10, 0.2), (20, 0.0), (30, 0.0), (1, 0.2), (5, 2.0)]
+    skip = _by_bound([-np.inf] * 4 + [3.0])
     solver = _with_a_worker()
     conn = solver._conns[0]
     try:
         kept = solver.solve_in_order(tasks, _solve, skip)
-        assert [r and r.cost for r in kept] == [10, 1, None]
+        assert [r and r.cost for r in kept] == [10, 20, 30, 1, None]
         assert solver._stale[conn] == 1            # not waited for
         assert solver._free_workers() == []        # still busy with it: no new work
         again = solver.solve_in_order([(7, 0.0), (6, 0.0)], _solve)
@@ -67,5 +78,18 @@ def test_a_task_excluded_while_a_worker_solves_it_is_not_waited_for_and_its_answ
         assert conn.poll(30)
         assert solver._free_workers() == [conn] and solver._stale[conn] == 0
         assert [r.cost for r in solver.solve_in_order([(4, 0.0), (3, 0.0)], _solve)] == [4, 3]
+    finally:
+        solver.close()
+
+
+def test_the_worker_starts_on_the_next_task_while_the_first_that_bounds_it_is_solved_here():
+    # the first task (the free candidate) bounds the rest, but the worker does not sit idle
+    # while it is solved: it takes the next one, kept as the rule allows
+    _NEXT_STARTED.clear()
+    solver = _with_a_worker()
+    try:
+        kept = solver.solve_in_order([(10, True), (20, False)], _solve_overlapping, _by_bound([-np.inf, 5.0]))
+        assert kept[0].overlapped              # task 1 started before task 0 was done here
+        assert [r and r.cost for r in kept] == [10, 20]
     finally:
         solver.close()

@@ -32,7 +32,7 @@ from ..config import Scenario
 from ..references import time_indexed_reference
 from .parallel import CandidateSolver
 from ..homotopy.signatures import ABSENT, winding_codes
-from ..references import arc_lengths, path_progress
+from ..references import arc_lengths, path_progress, points_at_arc_length
 from ..prediction import Roles
 from ..dynamics import wrap_angle
 from .mpc import (Packer, PlanMemory, brake_command, escape_commands, fallback_tick, first_control_box,
@@ -68,20 +68,32 @@ def path_left(points: np.ndarray, position: np.ndarray) -> float:
     return float(s[-1] - path_progress(points, position, s))
 
 
-def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_tolerance: float) -> np.ndarray:
+def plan_ends(states: np.ndarray, paths) -> list:
+    """Per agent, its candidate path's (points) ``arc_lengths`` and the progress along it of
+    the plan's end (N, T+1, 3): what ``arrival_times`` and ``conflict_delay`` continue from."""
+    ends = []
+    for X, points in zip(states, paths):
+        s = arc_lengths(points)
+        ends.append((s, path_progress(points, X[-1, :2], s)))
+    return ends
+
+
+def arrival_times(states: np.ndarray, paths, goals: np.ndarray, control, goal_tolerance: float,
+                  ends=None) -> np.ndarray:
     """Estimated arrival time [s] per agent of a solved candidate (``homotopy.selection:
     arrival``): the first step k of the plan (N, T+1, 3) within ``goal_tolerance`` of the goal,
     k dt; else the horizon T dt plus the rest of the agent's candidate path (``paths``, the
     points) from the plan's end at v_ref. So a detour pays for its length, and a short path
-    for the wait it needs, in the same unit."""
+    for the wait it needs, in the same unit. ``ends``: ``plan_ends`` if the caller has it."""
     T, dt = states.shape[1] - 1, control.dt
+    ends = plan_ends(states, paths) if ends is None else ends
     out = np.empty(len(states))
-    for i, (X, points) in enumerate(zip(states, paths)):
+    for i, (X, (s, s0)) in enumerate(zip(states, ends)):
         at_goal = np.flatnonzero(np.hypot(*(X[:, :2] - goals[i]).T) <= goal_tolerance)
         if at_goal.size:
             out[i] = at_goal[0] * dt
         else:
-            out[i] = T * dt + max(path_left(points, X[-1, :2]), 0.0) / control.v_ref
+            out[i] = T * dt + max(float(s[-1] - s0), 0.0) / control.v_ref
     return out
 
 
@@ -97,7 +109,7 @@ def continuation_times(control) -> np.ndarray:
 
 
 def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group: int,
-                   obstacles: np.ndarray | None = None) -> float:
+                   obstacles: np.ndarray | None = None, ends=None) -> float:
     """Seconds, summed over the pairs of agents, that the crossings of a candidate's
     continuations past the horizon are estimated to cost (``homotopy.conflict_delay``): each
     agent continues from its plan's end along the rest of its candidate path at v_ref (at
@@ -118,8 +130,9 @@ def conflict_delay(states: np.ndarray, paths, control, margin: float, min_group:
     against = obstacles is not None and len(obstacles) > 0
     if N < min_group and not against:
         return 0.0
-    c = np.stack([time_indexed_reference(points, X[-1, :2], control.v_ref, CONFLICT_STEP,
-                                         CONFLICT_SAMPLES) for X, points in zip(states, paths)])
+    ends = plan_ends(states, paths) if ends is None else ends  # (``arrival_times``'s)
+    along = control.v_ref * CONFLICT_STEP * np.arange(CONFLICT_SAMPLES + 1)
+    c = np.stack([points_at_arc_length(points, s0 + along, s) for points, (s, s0) in zip(paths, ends)])
     delay = 0.0
     if against:
         closest = np.linalg.norm(c[:, None] - np.asarray(obstacles, float)[None], axis=-1).min(axis=2)
@@ -574,6 +587,7 @@ class HomotopyGame:
                 penalties[k] += enter * float((k == K) != was_free)
 
         scored = {}  # k: (solution, its score); cannot_win asks again for the same ones
+        floors = {}  # k: its score's lower bound (the tick's x and paths[k]: asked again too)
 
         def score(k, sol) -> float:
             """The selection score: Phi_h + lambda (the paper), or the summed arrival times +
@@ -585,11 +599,12 @@ class HomotopyGame:
                 classes[k] = self.realized_class(sol.states, x_all, seen)
                 penalties[k] += switching_penalty(classes[k], previous_class, available, lam)
             if by_arrival:  # keeping clear of the predicted agents first (the soft rows' intrusion)
-                value = (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol)))
+                ends = plan_ends(sol.states, paths[k])
+                value = (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol, ends)))
                          + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
                 if s.homotopy.conflict_delay:
                     value += conflict_delay(sol.states, paths[k], s.control, self.separation,
-                                            s.homotopy.conflict_min, beyond)
+                                            s.homotopy.conflict_min, beyond, ends)
             else:
                 value = sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
             scored[k] = (sol, value)
@@ -607,9 +622,10 @@ class HomotopyGame:
                         if sol is not None and sol.success), default=np.inf)
             if best < np.inf and interrupt.requested():
                 return True  # Ctrl-C: the run ends at this step, keep what we have
-            floor = (arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
-                     if by_arrival else 0.0)
-            return penalties[k] + floor >= best
+            if k not in floors:
+                floors[k] = (arrival_lower_bound(x, paths[k], self.goals, s.control, s.limits, tol)
+                             if by_arrival else 0.0)
+            return penalties[k] + floors[k] >= best
 
         start = time.perf_counter()
         results = self.solver.solve_in_order(tasks, solve_candidate, cannot_win)

@@ -337,9 +337,10 @@ def guess_from_references(x_init: np.ndarray, references: np.ndarray, dt: float,
         dist = np.hypot(delta[..., 0], delta[..., 1])
         err = wrap_angle(np.arctan2(delta[..., 1], delta[..., 0]) - X[..., k, 2])
         moving = dist > 1e-6
-        U[..., k, 1] = np.where(moving, np.clip(err / dt, limits.omega_min, limits.omega_max), 0.0)
-        U[..., k, 0] = np.where(moving, np.clip(dist / dt * np.maximum(np.cos(err), 0.0),
-                                                limits.v_min, limits.v_max), 0.0)
+        # np.minimum(np.maximum()): np.clip without its Python wrapper (80 calls a guess)
+        U[..., k, 1] = np.where(moving, np.minimum(np.maximum(err / dt, limits.omega_min), limits.omega_max), 0.0)
+        U[..., k, 0] = np.where(moving, np.minimum(np.maximum(dist / dt * np.maximum(np.cos(err), 0.0),
+                                                              limits.v_min), limits.v_max), 0.0)
         X[..., k + 1, :] = unicycle_step(X[..., k, :], U[..., k, :], dt)
     return X, U
 

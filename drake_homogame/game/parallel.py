@@ -9,7 +9,8 @@ The candidates go out one at a time, in index order, to whichever of the calling
 the workers is free. A ``skip(k, earlier)`` rule is asked before task k goes out, with the
 results known so far (those still being solved are None), so a task it can already exclude is
 not solved. With a rule the first task (the game's free candidate, which bounds the rest) is
-solved here before any goes out; a task still being solved once the rule excludes it is not
+solved here, while the idle workers start on the next ones (the rule asked then, with no
+result yet, excludes none); a task still being solved once the rule excludes it is not
 waited for (its answer is dropped when it comes, and the worker gets no lane of a map until
 then). At the end the rule is applied again in index order on the final results, and a task
 excluded only by results it then drops is solved after all (a bound that is not a true one,
@@ -165,24 +166,29 @@ class CandidateSolver:
                 self._drop(conn)
                 results[k] = _solve(self.ocp, fn, tasks[k])
 
+        def hand_out():
+            """The idle workers get the next tasks the rule cannot exclude yet."""
+            while idle:
+                k = take()
+                if k is None:
+                    return
+                conn = idle.pop(0)
+                try:
+                    conn.send(("solve", fn, [tasks[k]]))
+                    busy[conn] = k
+                except (OSError, EOFError):
+                    self._drop(conn)
+                    results[k] = _solve(self.ocp, fn, tasks[k])
+
         try:
-            if skip is not None:  # the first task bounds the rest: solved before any goes out
-                first = take()
+            if skip is not None:  # the first task bounds the rest: solved here first, the
+                first = take()    # workers meanwhile on the next (dropped if it excludes them)
                 if first is not None:
+                    hand_out()
                     results[first] = _solve(self.ocp, fn, tasks[first])
             while True:
                 mine = take()
-                while idle:
-                    k = take()
-                    if k is None:
-                        break
-                    conn = idle.pop(0)
-                    try:
-                        conn.send(("solve", fn, [tasks[k]]))
-                        busy[conn] = k
-                    except (OSError, EOFError):
-                        self._drop(conn)
-                        results[k] = _solve(self.ocp, fn, tasks[k])
+                hand_out()
                 if mine is not None:
                     results[mine] = _solve(self.ocp, fn, tasks[mine])
                 else:

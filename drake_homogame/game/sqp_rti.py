@@ -330,7 +330,10 @@ class SqpRtiOcp:
         st.max_iter = self.game.rti_qp_max_iter
         st.kkt_solver = self._piqp.KKTSolver.sparse_ldlt_eq_cond
         st.preconditioner_iter = 0  # see the module docstring
-        solver.setup(sparse.diags(self._P_diag[v]).tocsc(), c, eq, l[:ru], G, h_l, h_u, x_l[v], x_u[v])
+        d = self._P_diag[v]  # P's diagonal, its zeros left out (as sparse.diags(d).tocsc() would)
+        on = np.flatnonzero(d)
+        P = sparse.csc_matrix((d[on], on, np.concatenate([[0], np.cumsum(d != 0)])), shape=(v.size, v.size))
+        solver.setup(P, c, eq, l[:ru], G, h_l, h_u, x_l[v], x_u[v])
         self._solver, self._piqp_rows = solver, keep.copy()
         self._piqp_bounds_stale = False
         return solver
