@@ -281,6 +281,14 @@ class HomotopyConfig:
     optimum, and at v = 0 turning does not move the robot, so the gradient does not even ask
     for it (SQP-RTI, warm-started from a standing plan, stays there wherever it is).
 
+    ``nearest_warm_start`` (ours): a candidate whose joint class had no plan at the last tick
+    is warm-started from the plan of the nearest class that had one (fewest pairs passing the
+    other way; ``HomotopyGame._cached``), and solved from its references only if that solve
+    fails. Before, it started from its references: at N = 12 the top K change nearly every
+    tick, so every homotopy candidate started cold, and SQP-RTI's few steps from the
+    references plan a slow start (u_0 about 0.1 m/s where the converged plan drives at 0.4):
+    applied tick after tick, the robots crawled for the first 10 s (README, Table II).
+
     ``roundabout`` (ours, with ``game.fallback: nh-orca``): when the deadlock watch has kept
     the free candidate out, no class is feasible and the free plan keeps standing at least
     ``roundabout_min`` players that would circulate, the jam becomes a roundabout round its
@@ -307,6 +315,7 @@ class HomotopyConfig:
     retry_failed: bool = True
     goal_turn: bool = True
     roundabout: bool = True
+    nearest_warm_start: bool = True
     roundabout_min: int = 5
     roundabout_time: float = 20.0
 

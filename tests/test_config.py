@@ -129,7 +129,8 @@ def test_the_paper_preset_is_the_published_method():
 
     assert sorted(preset_assignments(resolve_preset("paper"))) == sorted([
         "planner.others=snapshot", "planner.neighbours=20", "homotopy.selection=potential", "homotopy.free_candidate=false",
-        "homotopy.goal_turn=false", "homotopy.conflict_delay=false", "prediction.mode=player", "game.fallback=brake",
+        "homotopy.goal_turn=false", "homotopy.conflict_delay=false", "homotopy.nearest_warm_start=false",
+        "prediction.mode=player", "game.fallback=brake",
         "game.recovery_ramp=top-speed", "game.rti_row_stride=1", "game.rti_tail_step=1"])
 
 

@@ -208,6 +208,15 @@ class _FailsWhenWarm:
         return OcpSolution(cold, 0 if cold else -2, 1.0 if cold else np.inf, X0, U0, 0.001, "stub")
 
 
+class _AlwaysFails(_FailsWhenWarm):
+    """The same stand-in, failing from the references too."""
+
+    def solve(self, x, refs, X0, U0, *steps, **kw):
+        import dataclasses
+
+        return dataclasses.replace(super().solve(x, refs, X0, U0, *steps, **kw), success=False, cost=np.inf)
+
+
 def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_baseline(crossing):
     """When every warm-started solve fails, the homotopy game solves each of those candidates
     again from its references before it falls back: what the baseline game does with its
@@ -236,6 +245,34 @@ def test_a_failed_homotopy_candidate_is_retried_from_its_references_like_the_bas
     memory = PlanMemory(True, 0, X0 + 0.3, U0)
     command, _, diag = baseline.step(x, baseline._packer.pack(**memory.as_arrays()))
     assert base_stub.calls == ["warm", "references"] and diag["solved"] == 1.0
+
+
+@pytest.mark.parametrize("nearest", [True, False])
+def test_a_class_without_a_plan_of_its_own_starts_from_the_nearest_classs_plan(crossing, nearest):
+    """A candidate whose joint class had no plan at the last tick is warm-started from the
+    plan of the class nearest to it (fewest pairs passing the other way), and solved from its
+    references only if that fails (``homotopy.nearest_warm_start``; without it, from its
+    references at once). At N = 12 the classes change nearly every tick, and cold plans
+    that start slowly kept the robots crawling."""
+    x, goals = _mid_crossing(crossing, 0.2)
+    c = crossing.control
+    plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    game = HomotopyGame(apply_overrides(crossing, ["homotopy.selection=potential",
+                                                   f"homotopy.nearest_warm_start={str(nearest).lower()}"]))
+    _, memory, _ = game.step(x, game.initial_memory(), plan)   # real solves: the plans
+    m = game._packer.unpack(memory)
+    classes = m["cache_class"][:game.K]
+    valid = m["cache_valid"][:game.K] > 0.5
+    assert valid.any()
+    for k in np.flatnonzero(valid):  # every class moved by one pair: no plan of its own
+        i, j = np.argwhere(classes[k] != 2)[0]
+        classes[k, i, j] = 1 - classes[k, i, j]
+    stub = _AlwaysFails(game.ocp)  # so that none is skipped for another's score
+    game.solver.ocp = stub
+    game.step(x, game._packer.pack(**m), plan)
+    homotopy = len(list(plan.top)[:game.K])
+    expected = ["warm", "references"] * homotopy if nearest else ["references"] * homotopy
+    assert stub.calls[:1 + len(expected)] == ["warm"] + expected  # the free candidate's own first
 
 
 @pytest.mark.parametrize("robots", [3, 6])

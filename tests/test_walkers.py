@@ -104,19 +104,24 @@ def test_a_person_standing_near_the_crossing_does_not_stop_the_robots(solver):
     assert m["walker_collisions"] == 0 and m["min_walker_distance"] >= 0.9
 
 
-def test_four_robots_jammed_round_a_person_standing_in_the_crossing_get_out():
-    """The walkers benchmark's seed 5: a person stands in the middle of four robots' crossing;
-    they jam round it from t ~ 6 s and every candidate is infeasible. Braking (the paper
-    preset's fallback) leaves the jam standing to the time limit (335 failed ticks); with
-    NH-ORCA's step as the fallback they get apart and all four are home by ~24 s."""
+@pytest.mark.parametrize("nearest", [False, True])
+def test_four_robots_jammed_round_a_person_standing_in_the_crossing_get_out(nearest):
+    """The walkers benchmark's seed 5: a person stands in the middle of four robots' crossing.
+    With every new class started from its references (``homotopy.nearest_warm_start``
+    false) they jam round it from t ~ 6 s and every candidate is infeasible. Braking (the
+    paper preset's fallback) leaves the jam standing to the time limit (335 failed ticks);
+    with NH-ORCA's step as the fallback they get apart and all four are home by ~24 s.
+    Started from the nearest class's plan, they do not jam."""
     from drake_homogame.scenarios import walker_scenario
 
     scenario = walker_scenario(5)
     assert scenario.num_agents == 5 and scenario.agents[4].scripted is not None
     assert scenario.game.fallback == "nh-orca"
+    scenario.homotopy.nearest_warm_start = nearest
     scenario.simulation.time_limit = 28.0
     m = compute_metrics(simulate(scenario))
-    assert m["success"] and m["solver_failures"] > 0  # the jam happened, and was left
+    assert m["success"]
+    assert (m["solver_failures"] == 0) if nearest else (m["solver_failures"] > 0)  # the jam, and left
     assert m["collisions"] == 0 and m["walker_collisions"] == 0
 
 

@@ -12,8 +12,10 @@
 # up to N = 8). A pair already closer than its margin is asked to get back at top speed
 # whatever its headings (the paper says nothing about it; ours asks what the unicycles can
 # make up). Every stage's coupling rows are in each SQP-RTI QP (ours: a row 0.2 m clear of its
-# bound only every third stage).
+# bound only every third stage, and a coarser tail). A candidate whose class had no plan at the
+# last tick starts from its references (ours: from the plan of the nearest class).
 planner: {others: snapshot, neighbours: 20}
-homotopy: {selection: potential, free_candidate: false, goal_turn: false, conflict_delay: false}
+homotopy: {selection: potential, free_candidate: false, goal_turn: false, conflict_delay: false,
+           nearest_warm_start: false}
 prediction: {mode: player}
 game: {fallback: brake, recovery_ramp: top-speed, rti_row_stride: 1, rti_tail_step: 1}
