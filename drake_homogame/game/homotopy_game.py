@@ -348,9 +348,9 @@ class HomotopyGame:
         if cls is not None and self.scenario.homotopy.nearest_warm_start:
             near = [k for k in np.flatnonzero(m["cache_valid"] > 0.5) if k < self.K]
             if near:
-                both = [(m["cache_class"][k] != ABSENT) & (cls != ABSENT) for k in near]
-                k = near[int(np.argmin([np.count_nonzero((m["cache_class"][k] != cls) & b)
-                                        for k, b in zip(near, both)]))]
+                codes = m["cache_class"][near]
+                other_way = np.count_nonzero((codes != cls) & (codes != ABSENT) & (cls != ABSENT), axis=(1, 2))
+                k = near[int(np.argmin(other_way))]
                 return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), NEAREST
         return None, ()
 
