@@ -196,7 +196,6 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
     return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent, first_control)
 
 
-NEAREST = ("nearest",)  # ``_cached``: a warm start from the plan of the nearest class
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
 INTRUSION_SECONDS = 100.0  # s/m: a plan's intrusion into a predicted agent's margin, in the arrival score
 STALL_SPEED = 0.05  # m/s: a player slower than this stands still (the free candidate's deadlock watch)
@@ -337,22 +336,22 @@ class HomotopyGame:
 
     def _cached(self, m: dict, slot: int, cls, cache_age: int):
         """The warm start for ``slot`` (class ``cls``; None: the free candidate, its own
-        slot): (states, commands, ticks since) and the SQP-RTI retry steps, or (None, ()).
-        A class with no plan of its own (``homotopy.nearest_warm_start``): the plan of the
-        cached class with the fewest pairs coded the other way (pairs absent in either do not
-        count), and NEAREST instead of the steps."""
-        for k in np.flatnonzero(m["cache_valid"] > 0.5):
+        slot): (states, commands, ticks since), the SQP-RTI retry steps, and whether it is
+        another class's plan; (None, (), False) if none. A class with no plan of its own
+        (``homotopy.nearest_warm_start``): the plan of the cached class with the fewest pairs
+        coded the other way (pairs absent in either do not count), without retry steps."""
+        valid = np.flatnonzero(m["cache_valid"] > 0.5)
+        for k in valid:
             if (k == slot) if cls is None else (k < self.K and np.array_equal(m["cache_class"][k], cls)):
                 retry = (self.retry_steps,) if m["cache_failed"][k] > 0.5 else ()
-                return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry
-        if cls is not None and self.scenario.homotopy.nearest_warm_start:
-            near = [k for k in np.flatnonzero(m["cache_valid"] > 0.5) if k < self.K]
-            if near:
-                codes = m["cache_class"][near]
-                other_way = np.count_nonzero((codes != cls) & (codes != ABSENT) & (cls != ABSENT), axis=(1, 2))
-                k = near[int(np.argmin(other_way))]
-                return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), NEAREST
-        return None, ()
+                return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry, False
+        near = valid[valid < self.K]
+        if cls is not None and self.scenario.homotopy.nearest_warm_start and near.size:
+            codes = m["cache_class"][near]
+            other_way = np.count_nonzero((codes != cls) & (codes != ABSENT) & (cls != ABSENT), axis=(1, 2))
+            k = near[int(np.argmin(other_way))]
+            return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), (), True
+        return None, (), False
 
     def _watch(self, x: np.ndarray, m: dict) -> dict:
         """The deadlock watch: while the free candidate is applied, a player short of its goal
@@ -582,11 +581,10 @@ class HomotopyGame:
         for k in order:
             if classes[k] is not None:
                 penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
-            cached, retry = self._cached(m, k, classes[k], cache_age)
-            near = retry is NEAREST  # from another class's plan: from the references if that fails
+            # near: another class's plan; solved from the references if it fails
+            cached, retry, near = self._cached(m, k, classes[k], cache_age)
             absent = self.absent_pairs(candidates[k]) if k < len(candidates) else None
-            tasks.append((s.control, x, paths[k], cached, () if near else retry, k == K, obstacles, near,
-                          False, absent, box))
+            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, near, False, absent, box))
 
         tol = s.simulation.goal_tolerance
 
@@ -653,7 +651,7 @@ class HomotopyGame:
             # but no class is feasible: the baseline's own tick (with its retry) rather than a
             # fallback, unless (game.fallback nh-orca) its plan is the jam itself: then
             # NH-ORCA's step (below) gets the robots moving
-            cached, retry = self._cached(m, K, None, cache_age)
+            cached, retry, _ = self._cached(m, K, None, cache_age)
             order.append(K)
             tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None, box))
             free = solve_candidate(self.ocp, *tasks[-1])
