@@ -341,6 +341,30 @@ def test_a_candidate_left_far_from_feasible_is_given_up_for_the_tick():
     np.testing.assert_allclose(again.states, full.states)
 
 
+@pytest.mark.parametrize("swings", [True, False])
+def test_a_patient_solve_gives_up_once_its_violation_stops_falling(crossing, monkeypatch, swings):
+    """A patient solve (the retry before a fallback) ignores rti_min_contraction, but gives up
+    once PATIENT_WINDOW steps in a row bring the violation no lower than PATIENT_PROGRESS times
+    the lowest before them: one that swings between two linearizations ends there (at N = 12
+    a third of the patient solves swung 9 steps for nothing); one that keeps contracting,
+    however slowly, takes all its PATIENT_STEPS times the steps."""
+    from drake_homogame.game import sqp_rti
+
+    x0 = _about_to_meet(crossing)
+    refs = BaselineGame(crossing).references(x0)
+    rti = SqpRtiOcp(3, crossing.control, crossing.limits, crossing.weights, crossing.game, "distance")
+    # the check after each step reports these violations [m], all above the tolerance
+    falling = [1.0 * 0.8 ** n for n in range(20)]  # 0.8 a step: no early give-up (min_contraction 0.5 would)
+    swinging = [1.0, 0.5, 2.0, 0.6, 2.0, 0.55, 2.1, 0.6, 2.0]
+    reported = iter(swinging if swings else falling)
+    monkeypatch.setattr(sqp_rti.SqpRtiOcp, "_worst_violation", lambda self, values: next(reported))
+    sol = rti.solve(x0, refs, *rti.guess_from_references(x0, refs), patient=True)
+    assert not sol.success
+    steps = sqp_rti.PATIENT_STEPS * crossing.game.rti_iterations
+    # swinging: after step 5 the last three (2.0, 0.6, 2.0) are no lower than 0.9 x 0.5
+    assert rti.last_steps == (5 if swings else steps)
+
+
 def test_the_nonlinear_check_covers_every_ordered_pair(crossing):
     """SqpRtiOcp.violation (all pairs at once) is the worst g_h^{ij}_k of the per-pair function."""
     from drake_homogame.game.ocp import homotopy_constraint_values

@@ -88,6 +88,8 @@ STATUS_SOLVED = ("solved", "solved inaccurate")
 DROPPED_ROW = 1e6  # a pair's row without g_h (local classes): satisfied by this much, screened out
 STRIDE_DENSE_DISTANCE = 0.2  # [m] a row off the stride this near its bound is in the QP
 PATIENT_STEPS = 3  # a patient solve (the retry before a fallback) takes this many times the steps
+PATIENT_WINDOW = 3  # ... and gives up once this many steps in a row bring the violation no lower
+PATIENT_PROGRESS = 0.9  # than this times the lowest before them (``SqpRtiOcp.solve``)
 
 
 def qp_stage_times(horizon: int, fine_stages: int, tail_step: int) -> np.ndarray:
@@ -470,7 +472,9 @@ class SqpRtiOcp:
         away from the predicted agents' positions ``obstacles`` (O, T+1, 2). ``patient``: the
         retry of a tick that would otherwise fall back: PATIENT_STEPS times the steps, and no
         giving up on a slowly contracting violation (robots jammed at their margins need more
-        than a few steps). The solution holds the last iterate even when the candidate fails
+        than a few steps), only once PATIENT_WINDOW steps in a row have not brought it below
+        PATIENT_PROGRESS times the lowest before them (a solve that swings between two
+        linearizations: at N = 12, 9 steps for nothing a third of the time). The solution holds the last iterate even when the candidate fails
         (``success`` False): the homotopy game continues from it at the next tick. ``absent``:
         local classes, (players (N, N), predicted agents (N, O)) bool, True where the second is
         outside the first's neighbourhood (``ocp.pair_modes``); None: every pair present.
@@ -493,6 +497,7 @@ class SqpRtiOcp:
         if patient:
             steps *= PATIENT_STEPS
         values = None  # the coupling values at Xb, when the check after a step computed them
+        checked = []  # the violation after each checked step (a patient solve's progress)
         for step in range(steps):
             self.last_steps = step + 1  # QP steps of the last solve (diagnostics and tests)
             status, Xb, Ub, slack = self._step(x_init, references, Xb, Ub, margins, values)
@@ -509,6 +514,10 @@ class SqpRtiOcp:
                         violation > self.game.rti_min_contraction * previous
                         or violation > self.game.rti_give_up_violation):
                     break  # not converging fast enough to pass this tick: give up the candidate
+                checked.append(violation)
+                if (self.game.rti_early_exit and patient and len(checked) > PATIENT_WINDOW
+                        and min(checked[-PATIENT_WINDOW:]) >= PATIENT_PROGRESS * min(checked[:-PATIENT_WINDOW])):
+                    break  # a patient solve that no longer makes progress
         self.last_violation = violation  # after the last checked step (inf: none checked)
         elapsed = time.perf_counter() - start
         ok = status in STATUS_SOLVED and violation <= self.game.rti_violation_tolerance
