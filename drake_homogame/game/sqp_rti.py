@@ -474,11 +474,12 @@ class SqpRtiOcp:
         giving up on a slowly contracting violation (robots jammed at their margins need more
         than a few steps), only once PATIENT_WINDOW steps in a row have not brought it below
         PATIENT_PROGRESS times the lowest before them (a solve that swings between two
-        linearizations: at N = 12, 9 steps for nothing a third of the time). The solution holds the last iterate even when the candidate fails
-        (``success`` False): the homotopy game continues from it at the next tick. ``absent``:
-        local classes, (players (N, N), predicted agents (N, O)) bool, True where the second is
-        outside the first's neighbourhood (``ocp.pair_modes``); None: every pair present.
-        ``first_control``: u_0's box (``_set_first_control``)."""
+        linearizations: at N = 12, 9 steps for nothing a third of the time). The solution
+        holds the last iterate even when the candidate fails (``success`` False): the homotopy
+        game continues from it at the next tick. ``absent``: local classes, (players (N, N),
+        predicted agents (N, O)) bool, True where the second is outside the first's
+        neighbourhood (``ocp.pair_modes``); None: every pair present. ``first_control``:
+        u_0's box (``_set_first_control``)."""
         start = time.perf_counter()
         self._set_first_control(first_control)
         self._absent = absent
