@@ -40,12 +40,17 @@ from .mpc import (Packer, PlanMemory, brake_command, escape_commands, fallback_t
 from . import make_ocp
 
 
-def same_class(a, b) -> bool:
-    """Whether two classes of one agent (codes per other agent, ABSENT where that agent is
-    outside the neighbourhood) agree: a pair absent from either does not count."""
+def pairs_the_other_way(a, b, axis=None):
+    """How many pairs two classes (codes per other agent, ABSENT where that agent is outside
+    the neighbourhood; broadcast) code the other way, over ``axis``: a pair absent from
+    either does not count."""
     a, b = np.asarray(a), np.asarray(b)
-    both = (a != ABSENT) & (b != ABSENT)
-    return bool(np.array_equal(a[both], b[both]))
+    return np.count_nonzero((a != b) & (a != ABSENT) & (b != ABSENT), axis=axis)
+
+
+def same_class(a, b) -> bool:
+    """Whether two classes of one agent agree (``pairs_the_other_way``: none)."""
+    return bool(pairs_the_other_way(a, b) == 0)
 
 
 def switching_penalty(candidate_class: np.ndarray, previous_class: np.ndarray | None,
@@ -347,9 +352,7 @@ class HomotopyGame:
                 return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry, False
         near = valid[valid < self.K]
         if cls is not None and self.scenario.homotopy.nearest_warm_start and near.size:
-            codes = m["cache_class"][near]
-            other_way = np.count_nonzero((codes != cls) & (codes != ABSENT) & (cls != ABSENT), axis=(1, 2))
-            k = near[int(np.argmin(other_way))]
+            k = near[int(np.argmin(pairs_the_other_way(m["cache_class"][near], cls, axis=(1, 2))))]
             return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), (), True
         return None, (), False
 
