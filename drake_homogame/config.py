@@ -283,11 +283,12 @@ class HomotopyConfig:
 
     ``nearest_warm_start`` (ours): a candidate whose joint class had no plan at the last tick
     is warm-started from the plan of the nearest class that had one (fewest pairs passing the
-    other way; ``HomotopyGame._cached``), and solved from its references only if that solve
-    fails. Before, it started from its references: at N = 12 the top K change nearly every
-    tick, so every homotopy candidate started cold, and SQP-RTI's few steps from the
-    references plan a slow start (u_0 about 0.1 m/s where the converged plan drives at 0.4):
-    applied tick after tick, the robots crawled for the first 10 s (README, Table II).
+    other way; ``HomotopyGame._cached``; a class that differs only in pairs one of the two
+    leaves out is the same class), and solved from its references only if that solve fails.
+    Before, it started from its references: at N = 12 the top K change nearly every tick, so
+    every homotopy candidate started cold, and SQP-RTI's few steps from the references plan a
+    slow start (u_0 about 0.1 m/s where the converged plan drives at 0.4): applied tick after
+    tick, the robots crawled for the first 10 s (README, Table II).
 
     ``roundabout`` (ours, with ``game.fallback: nh-orca``): when the deadlock watch has kept
     the free candidate out, no class is feasible and the free plan keeps standing at least

@@ -275,6 +275,40 @@ def test_a_class_without_a_plan_of_its_own_starts_from_the_nearest_classs_plan(c
     assert stub.calls[:1 + len(expected)] == ["warm"] + expected  # the free candidate's own first
 
 
+class _AlwaysFailsSteps(_AlwaysFails):
+    """``_AlwaysFails``, logging each solve's start and QP steps: ("warm", (3,)), ..."""
+
+    def solve(self, x, refs, X0, U0, *steps, **kw):
+        solution = super().solve(x, refs, X0, U0, *steps, **kw)
+        self.calls[-1] = (self.calls[-1], steps)
+        return solution
+
+
+def test_a_class_that_leaves_out_a_pair_is_the_same_class_and_continues_its_failed_iterate(crossing):
+    """Local classes: last tick's class without an entry for a pair this tick's has (an agent
+    that was outside the neighbourhood) is the same class (``same_class``). Its failed
+    iterate is the candidate's own: it continues for ``game.rti_retry_steps`` QP steps, not
+    solved as another class's plan (all the steps, then again from the references)."""
+    from drake_homogame.homotopy.signatures import ABSENT
+
+    x, goals = _mid_crossing(crossing, 0.2)
+    c = crossing.control
+    plan = homotopy_plan(x[:, :2], goals, crossing.planner, crossing.prefilter, c.v_ref * c.dt, c.dt)
+    game = HomotopyGame(apply_overrides(crossing, ["homotopy.selection=potential"]))
+    _, memory, _ = game.step(x, game.initial_memory(), plan)   # real solves: the plans
+    m = game._packer.unpack(memory)
+    valid = np.flatnonzero(m["cache_valid"][:game.K] > 0.5)
+    homotopy = len(list(plan.top)[:game.K])
+    assert valid.size == homotopy and game.retry_steps > 0  # every class has a plan of its own
+    for k in valid:  # the last tick's classes leave a pair out, and failed
+        m["cache_class"][k, 0, 0] = ABSENT
+        m["cache_failed"][k] = 1.0
+    stub = _AlwaysFailsSteps(game.ocp)
+    game.solver.ocp = stub
+    game.step(x, game._packer.pack(**m), plan)
+    assert stub.calls[1:1 + homotopy] == [("warm", (game.retry_steps,))] * homotopy  # the free one's first
+
+
 @pytest.mark.parametrize("robots", [3, 6])
 def test_a_candidate_left_unsolved_could_not_have_won(crossing, robots):
     """Our selection solves the free candidate first and skips a Pi_top candidate whose

@@ -13,10 +13,12 @@ least the best cost of the candidates before it is not solved (Phi_h >= 0: it ca
 with worker processes it may be solved before that is known, and is then dropped, so which
 candidates count does not depend on ``game.parallel_candidates``
 (``parallel.CandidateSolver``). Each candidate is warm-started from last tick's solution of
-the same joint class when there is one, else from its references. With SQP-RTI a candidate that failed keeps its last iterate, and its class
-continues from it at the next tick with ``game.rti_retry_steps`` QP steps (iterating across
-ticks, instead of restarting every tick; after a tick where every candidate failed too). Infeasible candidates are skipped; if all fail, the
-MPC falls back (``mpc.fallback_tick``).
+the same joint class (``same_class``) when there is one, else from the nearest solved class's
+(``homotopy.nearest_warm_start``), else from its references. With SQP-RTI a candidate that
+failed keeps its last iterate, and its class continues from it at the next tick with
+``game.rti_retry_steps`` QP steps (iterating across ticks, instead of restarting every tick;
+after a tick where every candidate failed too). Infeasible candidates are skipped; if all
+fail, the MPC falls back (``mpc.fallback_tick``).
 """
 
 from __future__ import annotations
@@ -342,17 +344,27 @@ class HomotopyGame:
     def _cached(self, m: dict, slot: int, cls, cache_age: int):
         """The warm start for ``slot`` (class ``cls``; None: the free candidate, its own
         slot): (states, commands, ticks since), the SQP-RTI retry steps, and whether it is
-        another class's plan; (None, (), False) if none. A class with no plan of its own
+        another class's plan; (None, (), False) if none. A class's own plan is that of a
+        cached class ``same_class`` as it for every player (local classes: one that leaves
+        out pairs the other has is the same class; at N = 12 such a failed iterate, taken as
+        another class's plan, failed 23 times in 23 after 7.1 QPs each), a solved one first;
+        a failed iterate gets the retry steps. A class with no plan of its own
         (``homotopy.nearest_warm_start``): the plan of the cached class with the fewest pairs
-        coded the other way (pairs absent in either do not count), without retry steps."""
+        coded the other way, without retry steps."""
         valid = np.flatnonzero(m["cache_valid"] > 0.5)
-        for k in valid:
-            if (k == slot) if cls is None else (k < self.K and np.array_equal(m["cache_class"][k], cls)):
-                retry = (self.retry_steps,) if m["cache_failed"][k] > 0.5 else ()
-                return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry, False
-        near = valid[valid < self.K]
-        if cls is not None and self.scenario.homotopy.nearest_warm_start and near.size:
-            k = near[int(np.argmin(pairs_the_other_way(m["cache_class"][near], cls, axis=(1, 2))))]
+        if cls is None:
+            own = valid[valid == slot]
+        else:
+            valid = valid[valid < self.K]
+            other = pairs_the_other_way(m["cache_class"][valid], cls, axis=(1, 2))
+            own = valid[other == 0]
+            own = own[np.argsort(m["cache_failed"][own] > 0.5, kind="stable")]  # solved first
+        if own.size:
+            k = own[0]
+            retry = (self.retry_steps,) if m["cache_failed"][k] > 0.5 else ()
+            return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), retry, False
+        if cls is not None and self.scenario.homotopy.nearest_warm_start and valid.size:
+            k = valid[int(np.argmin(other))]
             return (m["cache_states"][k], m["cache_commands"][k], cache_age + 1), (), True
         return None, (), False
 
