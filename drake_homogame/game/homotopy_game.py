@@ -13,7 +13,7 @@ least the best cost of the candidates before it is not solved (Phi_h >= 0: it ca
 with worker processes it may be solved before that is known, and is then dropped, so which
 candidates count does not depend on ``game.parallel_candidates``
 (``parallel.CandidateSolver``). Each candidate is warm-started from last tick's solution of
-the same joint class (``same_class``) when there is one, else from the nearest solved class's
+the same joint class (``same_class``) when there is one, else from the nearest class's plan
 (``homotopy.nearest_warm_start``), else from its references. With SQP-RTI a candidate that
 failed keeps its last iterate, and its class continues from it at the next tick with
 ``game.rti_retry_steps`` QP steps (iterating across ticks, instead of restarting every tick;
