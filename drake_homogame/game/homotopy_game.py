@@ -531,7 +531,7 @@ class HomotopyGame:
         if budget <= 0 or len(classes) <= budget:
             return list(range(len(classes)))
         incumbent = [k for k, c in enumerate(classes) if previous_class is not None
-                     and all(same_class(a, b) for a, b in zip(c, previous_class))][:1]
+                     and same_class(c, previous_class)][:1]
         rest = [k for k in range(len(classes)) if k not in incumbent]
         return sorted(incumbent + rest[:budget - len(incumbent)])
 
