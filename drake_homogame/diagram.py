@@ -102,6 +102,8 @@ def build_diagram(scenario: Scenario, controller=None, fleet=None, log=None, sce
     ``meshcat_view.RunScene``) a ``MeshcatRunVisualizer``."""
     N, dt = scenario.num_agents, scenario.control.dt
     builder = DiagramBuilder()
+    # first: its unrestricted update (``PotentialGameMpc``, a game that starts ahead) runs
+    # before the planner's at the same instant, in the order the systems were added
     controller = builder.AddNamedSystem(
         CONTROLLER_NAME, controller if controller is not None else make_controller_system(scenario))
     mux = builder.AddNamedSystem("joint_state_mux", Multiplexer([STATE_SIZE] * N))

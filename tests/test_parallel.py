@@ -31,7 +31,10 @@ def _serve(conn):
         task = conn.recv()
         if task is None:
             return
-        conn.send([task[1](None, *t) for t in task[2]])
+        try:
+            conn.send([task[1](None, *t) for t in task[2]])
+        except OSError:  # the solver closed meanwhile: an answer no one waits for
+            return
 
 
 def _with_a_worker() -> CandidateSolver:
@@ -91,5 +94,70 @@ def test_the_worker_starts_on_the_next_task_while_the_first_that_bounds_it_is_so
         kept = solver.solve_in_order([(10, True), (20, False)], _solve_overlapping, _by_bound([-np.inf, 5.0]))
         assert kept[0].overlapped              # task 1 started before task 0 was done here
         assert [r and r.cost for r in kept] == [10, 20]
+    finally:
+        solver.close()
+
+
+def _solve_where(ocp, value, delay):
+    """``_solve``, and which thread solved it (the worker's, or this process's main thread)."""
+    time.sleep(delay)
+    return types.SimpleNamespace(cost=value, by=threading.current_thread().name)
+
+
+def test_a_task_started_ahead_is_solved_once_by_the_worker_while_this_process_maps():
+    # the game's free candidate, started before the planner: the planner's map stays in this
+    # process, and the tick's identical task takes the worker's answer
+    solver = _with_a_worker()
+    try:
+        assert solver.start(_solve_where, (10, 0.3))
+        assert not solver.start(_solve_where, (11, 0.0))      # one at a time
+        mapped = solver.map(_solve_where, [(None, 1, 0.0), (None, 2, 0.0)])
+        assert {r.by for r in mapped} == {"MainThread"}
+        kept = solver.solve_in_order([(10, 0.3), (20, 0.0), (30, 0.0)], _solve_where, _by_bound([-np.inf, 5.0, 5.0]))
+        assert [r.cost for r in kept] == [10, 20, 30]
+        assert kept[0].by != "MainThread"                     # the started answer, not a new solve
+        assert not solver._stale.get(solver._conns[0])
+    finally:
+        solver.close()
+
+
+def test_a_task_started_ahead_that_the_tick_does_not_ask_for_is_dropped():
+    solver = _with_a_worker()
+    conn = solver._conns[0]
+    try:
+        assert solver.start(_solve_where, (10, 0.0))
+        kept = solver.solve_in_order([(10, 0.1), (20, 0.0)], _solve_where)  # not the same task
+        assert [r.cost for r in kept] == [10, 20]
+        assert conn.poll(30)
+        assert solver._free_workers() == [conn] and solver._stale[conn] == 0  # its answer read, dropped
+    finally:
+        solver.close()
+
+
+def test_a_busy_worker_holds_the_next_task_and_takes_it_without_waiting_for_this_process():
+    # the started task is slow: this process takes the next task, and the worker the one
+    # after, queued behind the started one, while this process still solves (slow) its own
+    solver = _with_a_worker()
+    try:
+        assert solver.start(_solve_where, (10, 0.3))
+        tasks = [(10, 0.3), (20, 1.0), (30, 0.0), (40, 0.0)]
+        kept = solver.solve_in_order(tasks, _solve_where, _by_bound([-np.inf] * 4))
+        assert [r.cost for r in kept] == [10, 20, 30, 40]
+        assert [r.by != "MainThread" for r in kept] == [True, False, True, False]
+    finally:
+        solver.close()
+
+
+def test_a_task_started_on_a_worker_still_solving_an_abandoned_one_gets_its_own_answer():
+    solver = _with_a_worker()
+    conn = solver._conns[0]
+    try:
+        kept = solver.solve_in_order([(10, 0.2), (20, 0.0), (30, 0.0), (1, 0.2), (5, 1.0)], _solve,
+                                     _by_bound([-np.inf] * 4 + [3.0]))
+        assert kept[4] is None and solver._stale[conn] == 1   # task 4 abandoned, still being solved
+        assert solver.start(_solve_where, (7, 0.0))           # queued behind it
+        again = solver.solve_in_order([(7, 0.0), (8, 0.0)], _solve_where)
+        assert [r.cost for r in again] == [7, 8] and again[0].by != "MainThread"
+        assert not solver._stale.get(conn) and solver._free_workers() == [conn]
     finally:
         solver.close()

@@ -147,10 +147,10 @@ def test_candidates_solved_in_a_worker_process_equal_the_sequential_solves(cross
         assert len(tasks) >= 2
         parallel = game.solver.solve_in_order(tasks)
         assert game.solver.live_workers == 1   # the worker did its share
-        for task, p in zip(tasks, parallel):
+        for task, p in zip(tasks, parallel):  # the same bit for bit, whatever solved before
             s = game.ocp.solve(*task)
-            assert p.success == s.success and p.cost == pytest.approx(s.cost, rel=1e-9)
-            np.testing.assert_allclose(p.states, s.states, atol=1e-9)
+            assert p.success == s.success and p.cost == s.cost
+            np.testing.assert_array_equal(p.states, s.states)
         # A bound rule is applied in index order, as one after the other, with a worker or
         # not: "skip a task whose bound is no better than an earlier result" (tasks 1 and 3
         # can never win, 0 and 2 always).
@@ -293,6 +293,35 @@ def test_simulate_stops_its_worker_processes(crossing):
     result = simulate(crossing)
     assert len(result.times) > 1
     assert len(multiprocessing.active_children()) == before
+
+
+def test_with_a_candidate_worker_the_run_is_the_same_bit_for_bit_and_the_free_candidate_starts_ahead(
+        crossing, monkeypatch):
+    import dataclasses
+
+    from drake_homogame.game.parallel import CandidateSolver
+
+    crossing.game.solver = "sqp-rti"
+    crossing.simulation.time_limit = 1.5
+    import drake_homogame.systems.planner as planner_system
+
+    claimed, calls = [], []
+    claim, start, plan = CandidateSolver._claim_started, CandidateSolver.start, planner_system.plan_for_players
+    monkeypatch.setattr(CandidateSolver, "_claim_started",
+                        lambda self, fn, tasks: claimed.append(claim(self, fn, tasks)) or claimed[-1])
+    monkeypatch.setattr(CandidateSolver, "start", lambda *a: calls.append("start") or start(*a))
+    monkeypatch.setattr(planner_system, "plan_for_players", lambda *a: calls.append("plan") or plan(*a))
+    alone = simulate(dataclasses.replace(crossing, game=dataclasses.replace(crossing.game, parallel_candidates=0)))
+    assert claimed == [None] * len(claimed)
+    assert "start" not in calls
+    claimed.clear(), calls.clear()
+    crossing.game.parallel_candidates = 1
+    worker = simulate(crossing)
+    np.testing.assert_array_equal(worker.states, alone.states)
+    ticks = len(worker.times) - 1
+    assert len(claimed) == ticks
+    assert all(c is not None and c[1] == 0 for c in claimed)  # the worker's answer, every tick
+    assert calls == ["start", "plan"] * ticks                 # handed out before the planner plans
 
 
 def test_a_qp_with_every_coupling_row_screened_out_still_solves(crossing):

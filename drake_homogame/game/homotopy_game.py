@@ -12,7 +12,10 @@ The cheapest feasible candidate is applied (its u_0). A candidate whose penalty 
 least the best cost of the candidates before it is not solved (Phi_h >= 0: it cannot win);
 with worker processes it may be solved before that is known, and is then dropped, so which
 candidates count does not depend on ``game.parallel_candidates``
-(``parallel.CandidateSolver``). Each candidate is warm-started from last tick's solution of
+(``parallel.CandidateSolver``). With a worker, the free candidate, whose task needs no plan,
+goes to it before the planner runs (``start_ahead``, called by the MPC system at the same
+instant), and a candidate is scored by arrival where it is solved (``arrival_score_parts``).
+Each candidate is warm-started from last tick's solution of
 the same joint class (``same_class``) when there is one, else from the nearest class's plan
 (``homotopy.nearest_warm_start``), else from its references. With SQP-RTI a candidate that
 failed keeps its last iterate, and its class continues from it at the next tick with
@@ -23,7 +26,9 @@ fail, the MPC falls back (``mpc.fallback_tick``).
 
 from __future__ import annotations
 
+import dataclasses as dc
 import time
+from typing import NamedTuple
 
 import numpy as np
 from scipy import sparse
@@ -178,6 +183,32 @@ def arrival_lower_bound(x: np.ndarray, paths, goals: np.ndarray, control, limits
     return total
 
 
+class ArrivalScoring(NamedTuple):
+    """What scoring a solved candidate by arrival needs besides it (``arrival_score_parts``):
+    the players' goals, the goal tolerance, whether ``homotopy.conflict_delay`` counts, its
+    margin and group size, and the predicted agents past the horizon (None: there are none)."""
+
+    goals: np.ndarray
+    goal_tolerance: float
+    conflict: bool
+    margin: float
+    min_group: int
+    beyond: np.ndarray | None
+
+
+def arrival_score_parts(states: np.ndarray, intrusion: float, paths, control, scoring: ArrivalScoring) -> tuple:
+    """A solved candidate's arrival score (``homotopy.selection: arrival``) but its switching
+    penalty: its summed ``arrival_times``, INTRUSION_SECONDS times its intrusion into the
+    predicted agents' margins, and its ``conflict_delay`` (None: off), added up by
+    ``HomotopyGame.step`` in that order round the penalty. Computed where the candidate is
+    solved (``solve_candidate``), so a worker scores its own."""
+    ends = plan_ends(states, paths)
+    arrival = float(np.sum(arrival_times(states, paths, scoring.goals, control, scoring.goal_tolerance, ends)))
+    conflict = (conflict_delay(states, paths, control, scoring.margin, scoring.min_group, scoring.beyond, ends)
+                if scoring.conflict else None)
+    return arrival, INTRUSION_SECONDS * intrusion, conflict
+
+
 def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
     """tau (N, T+1, 2) along each agent's candidate path (points) from its progress."""
     return np.stack([time_indexed_reference(points, x[i], control.v_ref, control.dt, control.horizon)
@@ -186,7 +217,7 @@ def candidate_references(x: np.ndarray, paths, control) -> np.ndarray:
 
 def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, free: bool = False,
                     obstacles=None, retry: bool = True, patient: bool = False, absent=None,
-                    first_control=None):
+                    first_control=None, scoring: ArrivalScoring | None = None):
     """One candidate from start to end, a worker's unit of work: its references, the warm start
     (``cached`` = (states, commands, ticks since): that plan shifted; None: from the
     references) and the OCP solve (``steps``: () or (max_steps,), SQP-RTI), retried from the
@@ -195,12 +226,16 @@ def solve_candidate(ocp, control, x: np.ndarray, paths, cached, steps: tuple, fr
     with the baseline's distance constraints (``ocp.distance_variant``) instead of g_h;
     ``obstacles``: the predicted agents' positions; ``absent``: the pairs without g_h (local
     classes, ``HomotopyGame.absent_pairs``); ``first_control``: u_0's box
-    (``mpc.first_control_box``)."""
+    (``mpc.first_control_box``); ``scoring``: a solved candidate's ``score_parts``
+    (``arrival_score_parts``), None: not scored here."""
     if free:
         ocp = ocp.distance_variant
     refs = candidate_references(x, paths, control)
     warm = shifted_guess(*cached[:2], x, cached[2], control.dt) if cached is not None else None
-    return solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent, first_control)
+    sol = solve_warm_then_cold(ocp, x, refs, warm, steps, obstacles, retry, patient, absent, first_control)
+    if scoring is None or not sol.success:
+        return sol
+    return dc.replace(sol, score_parts=arrival_score_parts(sol.states, sol.intrusion, paths, control, scoring))
 
 
 SKIPPED = 1  # status of a candidate not solved: its penalty alone exceeds the best cost
@@ -553,15 +588,52 @@ class HomotopyGame:
                 "goal_turns": 0.0, "roundabout_ticks": float(roundabout),
                 **dict.fromkeys(self.class_fields, np.nan)}
 
+    def _tick_inputs(self, x_all: np.ndarray, velocities, applied):
+        """What every candidate's task shares: the predicted agents over the horizon
+        (O, T+1, 2), u_0's box (``mpc.first_control_box``) and the ``ArrivalScoring`` (None:
+        ``homotopy.selection: potential``, scored by the solve's cost)."""
+        s = self.scenario
+        obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
+        box = first_control_box(s, None if applied is None else applied[self.roles.players], self._driven)
+        if s.homotopy.selection != "arrival":
+            return obstacles, box, None
+        beyond = (self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after,
+                                       continuation_times(s.control))
+                  if s.homotopy.conflict_delay else None)  # past the horizon (conflict_delay)
+        return obstacles, box, ArrivalScoring(self.goals, s.simulation.goal_tolerance, s.homotopy.conflict_delay,
+                                              self.separation, s.homotopy.conflict_min, beyond)
+
+    def _free_task(self, x: np.ndarray, m: dict, obstacles, box, scoring) -> tuple:
+        """``solve_candidate``'s arguments for the free candidate (players' states ``x``,
+        unpacked memory ``m``): the straight paths, its own cached plan; no plan needed."""
+        cached, retry, near = self._cached(m, self.K, None, int(round(m["cache_age"][0])))
+        return (self.scenario.control, x, self.straight_paths, cached, retry, True, obstacles, near,
+                False, None, box, scoring)
+
+    @property
+    def starts_ahead(self) -> bool:
+        """Whether ``start_ahead`` can hand anything out: a free candidate and a worker."""
+        return self.free and self.solver.workers > 0
+
+    def start_ahead(self, x_all: np.ndarray, memory: np.ndarray, velocities=None, applied=None) -> bool:
+        """Hand this tick's free candidate to a worker before the planner runs (its task needs
+        no plan; the planner then plans in this process meanwhile): ``step`` takes the answer
+        for its own free task if that is the same (``CandidateSolver.start``), so the plans
+        are those without. False when no worker is free, the deadlock watch keeps the free
+        candidate out, or a roundabout runs."""
+        if not self.free or not self.solver.live_workers:
+            return False
+        m = self._packer.unpack(memory)
+        x = x_all[self.roles.players]
+        if np.any(m["roundabout_on"] > 0.5) or self._watch(x, m)["free_blocked"][0] > 0:
+            return False
+        return self.solver.start(solve_candidate, self._free_task(x, m, *self._tick_inputs(x_all, velocities, applied)))
+
     def step(self, x_all: np.ndarray, memory: np.ndarray, plan, velocities=None, applied=None):
         """One tick (``BaselineGame.step``'s interface)."""
         s = self.scenario
         K, S = self.K, self.slots
-        obstacles = self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after)
-        beyond = (self.roles.obstacles(x_all, velocities, s.control, s.prediction.hold_after,
-                                       continuation_times(s.control))
-                  if s.homotopy.conflict_delay else None)  # past the horizon (conflict_delay)
-        box = first_control_box(s, None if applied is None else applied[self.roles.players], self._driven)
+        obstacles, box, scoring = self._tick_inputs(x_all, velocities, applied)
         x = x_all[self.roles.players]
         m = self._packer.unpack(memory)
         if np.any(m["roundabout_on"] > 0.5):
@@ -594,12 +666,14 @@ class HomotopyGame:
             classes[:len(candidates)], previous_class)
         tasks = []
         for k in order:
-            if classes[k] is not None:
-                penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
+            if k == K:
+                tasks.append(self._free_task(x, m, obstacles, box, scoring))
+                continue
+            penalties[k] = switching_penalty(classes[k], previous_class, available, lam)
             # near: another class's plan; solved from the references if it fails
             cached, retry, near = self._cached(m, k, classes[k], cache_age)
-            absent = self.absent_pairs(candidates[k]) if k < len(candidates) else None
-            tasks.append((s.control, x, paths[k], cached, retry, k == K, obstacles, near, False, absent, box))
+            tasks.append((s.control, x, paths[k], cached, retry, False, obstacles, near, False,
+                          self.absent_pairs(candidates[k]), box, scoring))
 
         tol = s.simulation.goal_tolerance
 
@@ -625,12 +699,10 @@ class HomotopyGame:
                 classes[k] = self.realized_class(sol.states, x_all, seen)
                 penalties[k] += switching_penalty(classes[k], previous_class, available, lam)
             if by_arrival:  # keeping clear of the predicted agents first (the soft rows' intrusion)
-                ends = plan_ends(sol.states, paths[k])
-                value = (float(np.sum(arrival_times(sol.states, paths[k], self.goals, s.control, tol, ends)))
-                         + penalties[k] + INTRUSION_SECONDS * sol.intrusion)
-                if s.homotopy.conflict_delay:
-                    value += conflict_delay(sol.states, paths[k], s.control, self.separation,
-                                            s.homotopy.conflict_min, beyond, ends)
+                arrival, intrusion, conflict = sol.score_parts  # solve_candidate's
+                value = arrival + penalties[k] + intrusion
+                if conflict is not None:
+                    value += conflict
             else:
                 value = sol.cost + penalties[k] + s.game.rti_slack_penalty * sol.intrusion
             scored[k] = (sol, value)
@@ -668,7 +740,7 @@ class HomotopyGame:
             # NH-ORCA's step (below) gets the robots moving
             cached, retry, _ = self._cached(m, K, None, cache_age)
             order.append(K)
-            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None, box))
+            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None, box, scoring))
             free = solve_candidate(self.ocp, *tasks[-1])
             jam = free.states if escapes and free.success and self._jammed(free.states, x, watch["caught"]) else None
             results.append(None if jam is not None else free)

@@ -70,6 +70,7 @@ class OcpSolution:
     solve_time: float
     solver: str
     intrusion: float = 0.0   # how far [m] the plan comes inside its margin from a predicted agent
+    score_parts: tuple = ()  # the homotopy game's arrival score, where it was solved (``arrival_score_parts``)
 
 
 def _is_identity(m: np.ndarray) -> bool:

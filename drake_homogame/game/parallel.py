@@ -5,17 +5,23 @@ Threads don't help here: neither SNOPT nor PIQP releases the GIL (two solves in 
 took as long as one after the other). So ``CandidateSolver`` keeps ``workers`` processes
 (spawned, BLAS pinned to one thread), each with its own copy of the same OCP built once.
 
-The candidates go out one at a time, in index order, to whichever of the calling process and
-the workers is free. A ``skip(k, earlier)`` rule is asked before task k goes out, with the
-results known so far (those still being solved are None), so a task it can already exclude is
-not solved. With a rule the first task (the game's free candidate, which bounds the rest) is
-solved here, while the idle workers start on the next ones (the rule asked then, with no
-result yet, excludes none); a task still being solved once the rule excludes it is not
-waited for (its answer is dropped when it comes, and the worker gets no lane of a map until
-then). At the end the rule is applied again in index order on the final results, and a task
-excluded only by results it then drops is solved after all (a bound that is not a true one,
-like the arrival bound when a plan cuts a corner), so the kept results are those of solving
-one after the other, whatever the number of workers. The workers start with the
+The candidates go out one at a time, in index order, to this process and the workers; a
+worker holds up to QUEUE_DEPTH of them (the one it solves and the next), so that it goes on
+while this process is busy with a solve of its own (with one, it waited for this process's
+next hand-out: at N = 12 this process solved 3 of the 4 tasks). A ``skip(k, earlier)`` rule
+is asked before task k goes out, with the results known so far (those still being solved
+are None), so a task it can already exclude is not solved. With a rule the first task (the
+game's free candidate, which bounds the rest) is solved here, while the workers start on
+the next ones (the rule asked then, with no result yet, excludes none); a task still being
+solved once the rule excludes it is not waited for (its answer is dropped when it comes,
+and the worker gets no lane of a map until then). At the end the rule is applied again in
+index order on the final results, and a task excluded only by results it then drops is
+solved after all (a bound that is not a true one, like the arrival bound when a plan cuts a
+corner), so the kept results are those of solving one after the other, whatever the number
+of workers (and the same bit for bit: a solve depends on its task only). ``start`` hands
+one task to a worker ahead of the call it belongs to (the game's free candidate, while the
+planner plans in this process): the next ``solve_in_order`` takes its answer for a task
+identical to it (the same pickled bytes), and drops it otherwise. The workers start with the
 solver, which waits until they are ready (spawning and building the OCP takes a few
 seconds: before the first tick, not in it). A worker that dies — or never starts: a script
 that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
@@ -31,6 +37,7 @@ import warnings
 from importlib import import_module
 from multiprocessing import get_context
 from multiprocessing.connection import wait
+from multiprocessing.reduction import ForkingPickler
 
 from ..interrupt import ignore_sigint
 from ..threads import pin_blas_threads
@@ -61,6 +68,7 @@ def _solve(ocp, fn, task: tuple):
 
 
 READY_TIMEOUT = 120.0  # s for a worker to start (import Drake, build the OCP)
+QUEUE_DEPTH = 2  # tasks a worker holds: the one it solves and the next (``solve_in_order``)
 
 
 class CandidateSolver:
@@ -74,6 +82,7 @@ class CandidateSolver:
         self._conns: list = []
         self._procs: list = []
         self._stale: dict = {}  # connection: answers still to come for tasks no longer needed
+        self._started = None  # (connection, the pickled message) of the task ``start`` handed out
         if self.workers:
             self._start()
 
@@ -107,9 +116,43 @@ class CandidateSolver:
             except (OSError, EOFError):
                 self._drop(conn)
                 continue
-            if not self._stale.get(conn, 0):
+            if not self._stale.get(conn, 0) and (self._started is None or conn is not self._started[0]):
                 free.append(conn)
         return free
+
+    def start(self, fn, task: tuple) -> bool:
+        """Hand ``task`` (``fn(ocp, *task)``) to a worker now, ahead of the next
+        ``solve_in_order``, which takes its answer for an identical task (a worker still
+        solving abandoned tasks solves it after them); False (nothing sent) without a live
+        worker or with a task already started."""
+        if self._started is not None:
+            return False
+        free = self._free_workers()
+        for conn in free + sorted(set(self._conns) - set(free), key=lambda c: self._stale.get(c, 0)):
+            message = bytes(ForkingPickler.dumps(("solve", fn, [task])))
+            try:
+                conn.send_bytes(message)
+            except (OSError, EOFError):
+                self._drop(conn)
+                continue
+            self._started = (conn, message)
+            return True
+        return False
+
+    def _claim_started(self, fn, tasks: list):
+        """(connection, k, abandoned answers to come before its own) for the task ``start``
+        handed out if tasks[k] is identical to it, else None (its answer is then dropped when
+        it comes); either way no task is started any more."""
+        if self._started is None:
+            return None
+        conn, message = self._started
+        self._started = None
+        if conn in self._conns:
+            for k, task in enumerate(tasks):
+                if bytes(ForkingPickler.dumps(("solve", fn, [task]))) == message:
+                    return conn, k, self._stale.pop(conn, 0)
+            self._stale[conn] = self._stale.get(conn, 0) + 1
+        return None
 
     def _deal(self, fn, items: list):
         """Send free worker w (1, 2, ...) its lane ``items[w::lanes]`` of a map; returns
@@ -144,9 +187,12 @@ class CandidateSolver:
         other (see the module docstring)."""
         n = len(tasks)
         results: list = [None] * n
-        busy: dict = {}  # connection: the task its worker is solving
-        idle = self._free_workers()  # one still solving an abandoned task gets none
-        upcoming = iter(range(n))
+        busy: dict = {}  # connection: the tasks sent to its worker in the order it answers (None: abandoned)
+        started = self._claim_started(fn, tasks)  # solved already, or being solved (``start``)
+        if started is not None:
+            busy[started[0]] = [None] * started[2] + [started[1]]
+        workers = self._free_workers()  # not one still solving an abandoned task
+        upcoming = (k for k in range(n) if started is None or k != started[1])
         excluded = set()  # by the rule on the results in at the time
 
         def take():
@@ -157,54 +203,72 @@ class CandidateSolver:
                 excluded.add(k)
             return None
 
-        def receive(conn):
-            k = busy.pop(conn)
-            try:
-                results[k] = conn.recv()[0]
-                idle.append(conn)
-            except (OSError, EOFError):
-                self._drop(conn)
-                results[k] = _solve(self.ocp, fn, tasks[k])
-
-        def hand_out():
-            """The idle workers get the next tasks the rule cannot exclude yet."""
-            while idle:
-                k = take()
-                if k is None:
-                    return
-                conn = idle.pop(0)
-                try:
-                    conn.send(("solve", fn, [tasks[k]]))
-                    busy[conn] = k
-                except (OSError, EOFError):
-                    self._drop(conn)
+        def lost(conn, ks):
+            """A worker died: its tasks ``ks`` are solved here."""
+            workers.remove(conn)
+            self._drop(conn)
+            for k in ks:
+                if k is not None:
                     results[k] = _solve(self.ocp, fn, tasks[k])
 
+        def receive(conn):
+            ks = busy.pop(conn)
+            try:
+                answer = conn.recv()
+            except (OSError, EOFError):
+                lost(conn, ks)
+                return
+            if ks[0] is not None:
+                results[ks[0]] = answer[0]
+            if ks[1:]:
+                busy[conn] = ks[1:]
+
+        def receive_ready():
+            """The answers already in."""
+            for conn in list(busy):
+                while conn in busy and conn.poll(0):
+                    receive(conn)
+
+        def hand_out():
+            """Each worker gets the next tasks the rule cannot exclude yet, up to QUEUE_DEPTH
+            sent and not answered: the one it solves and the next, so that it goes on without
+            waiting for this process, busy with a solve of its own."""
+            for conn in list(workers):
+                while conn in workers and len(busy.get(conn, ())) < QUEUE_DEPTH:
+                    k = take()
+                    if k is None:
+                        return
+                    try:
+                        conn.send(("solve", fn, [tasks[k]]))
+                        busy.setdefault(conn, []).append(k)
+                    except (OSError, EOFError):
+                        lost(conn, [k] + busy.pop(conn, []))
+
         try:
-            if skip is not None:  # the first task bounds the rest: solved here first, the
-                first = take()    # workers meanwhile on the next (dropped if it excludes them)
+            if skip is not None and started is None:  # the first task bounds the rest: solved
+                first = take()  # here first, the workers meanwhile on the next (dropped if it excludes them)
                 if first is not None:
                     hand_out()
                     results[first] = _solve(self.ocp, fn, tasks[first])
             while True:
+                receive_ready()
                 mine = take()
                 hand_out()
                 if mine is not None:
                     results[mine] = _solve(self.ocp, fn, tasks[mine])
-                else:
-                    for conn, k in list(busy.items()):  # excluded meanwhile: not waited for
-                        if skip is not None and skip(k, results[:k]):
-                            busy.pop(conn)
-                            self._stale[conn] = self._stale.get(conn, 0) + 1
-                            excluded.add(k)
-                    if not busy:
-                        break
-                # the workers done by now; with nothing left to hand out, wait for one
-                for conn in (wait(list(busy)) if mine is None else [c for c in list(busy) if c.poll(0)]):
+                    continue
+                for conn, ks in list(busy.items()):  # excluded meanwhile: not waited for
+                    if skip is not None and all(k is None or skip(k, results[:k]) for k in ks):
+                        busy.pop(conn)
+                        self._stale[conn] = self._stale.get(conn, 0) + len(ks)
+                        excluded.update(ks)
+                if not busy:
+                    break
+                for conn in wait(list(busy)):  # nothing left to hand out: wait for one
                     receive(conn)
         except BaseException:  # (Ctrl-C) the answers still to come are not this call's
-            for conn in busy:
-                self._stale[conn] = self._stale.get(conn, 0) + 1
+            for conn, ks in busy.items():
+                self._stale[conn] = self._stale.get(conn, 0) + len(ks)
             raise
         if skip is not None:  # in index order, on the final results: as one after the other
             for k in range(n):
@@ -229,6 +293,8 @@ class CandidateSolver:
 
     def _drop(self, conn) -> None:
         self._stale.pop(conn, None)
+        if self._started is not None and self._started[0] is conn:
+            self._started = None
         k = self._conns.index(conn)
         self._conns.pop(k)
         self._procs.pop(k).join(timeout=0.1)
@@ -246,8 +312,8 @@ class CandidateSolver:
             proc.join(timeout=2.0)
             if proc.is_alive():
                 proc.terminate()
-        self._conns, self._procs, self._stale = [], [], {}
+        self._conns, self._procs, self._stale, self._started = [], [], {}, None
 
     def __getstate__(self):  # a pickled copy gets no processes
         return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0,
-                "_conns": [], "_procs": [], "_stale": {}}
+                "_conns": [], "_procs": [], "_stale": {}, "_started": None}

@@ -30,8 +30,10 @@ N = 6 half the hyperplane rows are inactive by more than 1 m); the nonlinear che
 step still covers every row, so a row left out that the step violates fails the check and is
 in the next step's QP. PIQP's problem holds only the kept rows and their slacks (a slack of
 a row left out would sit at 0 as one more bounded variable: dropping them cut PIQP's solve
-by ~15 % at N = 6, same solution), and it is set up again whenever the row set changes
-(~1 ms at N = 6, against ~8 ms for its solve); OSQP keeps every row (its setup is fixed).
+by ~15 % at N = 6, same solution), and it is set up for every QP (~1 ms at N = 6, against
+~8 ms for its solve; the row set changes at 99 % of the QPs at N = 12, and a solver updated
+in place answers 1e-11 apart from a new one, so the plans would depend on which process
+solved what before); OSQP keeps every row (its setup is fixed).
 
 Rows by stride (``game.rti_row_stride`` = s): a players' coupling row more than
 STRIDE_DENSE_DISTANCE clear of its bound at the linearization point, and at least s stages
@@ -260,7 +262,6 @@ class SqpRtiOcp:
         self._u0_cols = np.array(self._u_base)[:, None] + np.arange(2)           # (N, 2) its z index
         self._limits_box = tuple(np.tile(b, (N, 1)) for b in limits.bounds())  # u_0 without a box
         self._u0_box = self._limits_box
-        self._piqp_bounds_stale = False  # u_0's box changed since the PIQP solver got its bounds
         self._y = None
         self.last_slack = np.zeros(self.nz - self.nx)
         self.last_steps, self.last_violation = 0, np.inf
@@ -294,12 +295,9 @@ class SqpRtiOcp:
         self._P_diag = self._P.diagonal()
         self._piqp = piqp
         self._piqp_solved = piqp.PIQP_SOLVED
-        self._piqp_rows = None  # the row set the current PIQP solver was set up for
-        self._solver = None
 
     def _piqp_for(self, keep: np.ndarray, q: np.ndarray):
-        """A PIQP solver for the kept coupling rows: the last one when the rows are the same
-        (values updated), else a new setup (the KKT pattern changes with the rows). Its
+        """A PIQP solver set up for the kept coupling rows (see the module docstring). Its
         variables are z's states and controls, then the slacks of the kept rows only."""
         ru, rp, rs = self._rows["u"], self._rows["pair"], self._rows["slack"]
         l, u, nx = self._l, self._u, self.nx
@@ -319,11 +317,6 @@ class SqpRtiOcp:
         self._piqp_vars = np.concatenate([np.arange(nx), nx + kept])  # z index of each variable
         x_l, x_u = self._x_bounds
         v = self._piqp_vars
-        if self._solver is not None and np.array_equal(keep, self._piqp_rows):
-            bounds = {"x_l": x_l[v], "x_u": x_u[v]} if self._piqp_bounds_stale else {}
-            self._solver.update(c=c, A=eq, b=l[:ru], G=G, h_l=h_l, h_u=h_u, **bounds)
-            self._piqp_bounds_stale = False
-            return self._solver
         solver = self._piqp.SparseSolver()
         st = solver.settings
         st.verbose = False
@@ -336,8 +329,6 @@ class SqpRtiOcp:
         on = np.flatnonzero(d)
         P = sparse.csc_matrix((d[on], on, np.concatenate([[0], np.cumsum(d != 0)])), shape=(v.size, v.size))
         solver.setup(P, c, eq, l[:ru], G, h_l, h_u, x_l[v], x_u[v])
-        self._solver, self._piqp_rows = solver, keep.copy()
-        self._piqp_bounds_stale = False
         return solver
 
     def _solve_qp(self, q: np.ndarray, z0: np.ndarray, keep: np.ndarray):
@@ -461,7 +452,6 @@ class SqpRtiOcp:
         self._l[self._u0_rows], self._u[self._u0_rows] = box
         if self.qp_solver != "osqp":
             self._x_bounds[0][self._u0_cols], self._x_bounds[1][self._u0_cols] = box
-            self._piqp_bounds_stale = True
 
     # --- one RTI step -------------------------------------------------------------------
     def solve(self, x_init: np.ndarray, references: np.ndarray, initial_states: np.ndarray,

@@ -13,7 +13,10 @@ from ..game.mpc import plan_from_next_tick
 
 
 class PotentialGameMpc(LeafSystem):
-    """Periodic discrete update every dt: one ``game.step``.
+    """Periodic discrete update every dt: one ``game.step``. A game that ``starts_ahead`` (the
+    homotopy game with a worker process) also gets a periodic unrestricted update at the same
+    instant, run before the planner's: ``game.start_ahead`` hands its plan-free solve to the
+    worker, whose answer the tick takes for the same inputs (no state changes).
 
     Inputs ``joint_state`` (3N), ``velocities`` (2N, the AgentPredictor's; unconnected: the
     predicted agents stand still), ``applied_command`` (2N, the SafetyFilter's last command,
@@ -22,7 +25,8 @@ class PotentialGameMpc(LeafSystem):
     (``game.diagnostic_fields``), both state output ports, and ``plan_prediction`` (the applied
     plan from the next tick on, for the planner; computed from the state only). The game's memory (previous plan,
     warm starts, previous homotopy class) lives in discrete state, so the system keeps no
-    run-time data; ``game`` holds only the pre-built program. No solve in an output calc.
+    run-time data; ``game`` holds only the pre-built program (and the solve it started ahead
+of a tick). No solve in an output calc.
     """
 
     def __init__(self, game, dt: float):
@@ -49,6 +53,10 @@ class PotentialGameMpc(LeafSystem):
             "plan_prediction", 1 + P * (T + 1) * 2, self._calc_plan_prediction,
             prerequisites_of_calc={self.discrete_state_ticket(self._memory)})
         self.DeclarePeriodicDiscreteUpdateEvent(dt, 0.0, self._tick)
+        if getattr(game, "starts_ahead", False):
+            # at the same instant, before the tick: the unrestricted updates come first, and
+            # this one before the planner's (the diagram adds the controller first)
+            self.DeclarePeriodicUnrestrictedUpdateEvent(dt, 0.0, self._start_ahead)
 
     def _calc_plan_prediction(self, context, output):
         plan = plan_from_next_tick(self.game.plan_memory(context.get_discrete_state(self._memory).value()))
@@ -57,15 +65,27 @@ class PotentialGameMpc(LeafSystem):
         else:
             output.SetFromVector(np.concatenate([[1.0], plan.reshape(-1)]))
 
-    def _tick(self, context, discrete_state):
-        start = time.perf_counter()
+    def _inputs(self, context):
+        """The joint state (N, 3), the velocities (N, 2) or None, the applied commands (N, 2)
+        or None, and the game's memory."""
         x = self._joint_state.Eval(context).reshape(self._N, STATE_SIZE)
-        plan = self._plan.Eval(context) if self._plan is not None else None
         velocities = (self._velocities.Eval(context).reshape(self._N, 2)
                       if self._velocities.HasValue(context) else None)
         applied = (self._applied.Eval(context).reshape(self._N, INPUT_SIZE)
                    if self._applied.HasValue(context) else None)
-        memory = context.get_discrete_state(self._memory).value()
+        return x, velocities, applied, context.get_discrete_state(self._memory).value()
+
+    def _start_ahead(self, context, state):
+        """``game.start_ahead``: a worker starts on the tick's plan-free solve while the planner
+        plans; the tick takes its answer only for the same inputs. No state changes."""
+        x, velocities, applied, memory = self._inputs(context)
+        self.game.start_ahead(x, memory, velocities, applied)
+        return EventStatus.Succeeded()
+
+    def _tick(self, context, discrete_state):
+        start = time.perf_counter()
+        x, velocities, applied, memory = self._inputs(context)
+        plan = self._plan.Eval(context) if self._plan is not None else None
         command, memory, diag = self.game.step(x, memory, plan, velocities, applied)
         diag["total_ms"] = 1e3 * (time.perf_counter() - start) + diag.get("planner_ms", 0.0) \
             + diag.get("prefilter_ms", 0.0)
