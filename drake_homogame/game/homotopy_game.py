@@ -619,8 +619,8 @@ class HomotopyGame:
         """Hand this tick's free candidate to a worker before the planner runs (its task needs
         no plan; the planner then plans in this process meanwhile): ``step`` takes the answer
         for its own free task if that is the same (``CandidateSolver.start``), so the plans
-        are those without. False when no worker is free, the deadlock watch keeps the free
-        candidate out, or a roundabout runs."""
+        are those without. False without a live worker, or when the deadlock watch keeps the
+        free candidate out or a roundabout runs."""
         if not self.free or not self.solver.live_workers:
             return False
         m = self._packer.unpack(memory)
