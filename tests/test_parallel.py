@@ -148,16 +148,21 @@ def test_a_busy_worker_holds_the_next_task_and_takes_it_without_waiting_for_this
         solver.close()
 
 
-def test_a_task_started_on_a_worker_still_solving_an_abandoned_one_gets_its_own_answer():
+def test_no_task_starts_ahead_on_a_worker_still_solving_an_abandoned_one():
+    # the tick would wait for the abandoned solve to get the started answer: it solves the
+    # task itself instead
     solver = _with_a_worker()
     conn = solver._conns[0]
     try:
         kept = solver.solve_in_order([(10, 0.2), (20, 0.0), (30, 0.0), (1, 0.2), (5, 1.0)], _solve,
                                      _by_bound([-np.inf] * 4 + [3.0]))
         assert kept[4] is None and solver._stale[conn] == 1   # task 4 abandoned, still being solved
-        assert solver.start(_solve_where, (7, 0.0))           # queued behind it
+        assert not solver.start(_solve_where, (7, 0.0))
         again = solver.solve_in_order([(7, 0.0), (8, 0.0)], _solve_where)
-        assert [r.cost for r in again] == [7, 8] and again[0].by != "MainThread"
-        assert not solver._stale.get(conn) and solver._free_workers() == [conn]
+        assert [r.cost for r in again] == [7, 8] and {r.by for r in again} == {"MainThread"}
+        assert conn.poll(30)
+        assert solver._free_workers() == [conn] and solver._stale[conn] == 0
+        assert solver.start(_solve_where, (7, 0.0))          # free again
+        assert solver.solve_in_order([(7, 0.0)], _solve_where)[0].by != "MainThread"
     finally:
         solver.close()

@@ -309,19 +309,20 @@ def test_with_a_candidate_worker_the_run_is_the_same_bit_for_bit_and_the_free_ca
     claim, start, plan = CandidateSolver._claim_started, CandidateSolver.start, planner_system.plan_for_players
     monkeypatch.setattr(CandidateSolver, "_claim_started",
                         lambda self, fn, tasks: claimed.append(claim(self, fn, tasks)) or claimed[-1])
-    monkeypatch.setattr(CandidateSolver, "start", lambda *a: calls.append("start") or start(*a))
+    monkeypatch.setattr(CandidateSolver, "start", lambda *a: calls.append(start(*a)) or calls[-1])
     monkeypatch.setattr(planner_system, "plan_for_players", lambda *a: calls.append("plan") or plan(*a))
     alone = simulate(dataclasses.replace(crossing, game=dataclasses.replace(crossing.game, parallel_candidates=0)))
     assert claimed == [None] * len(claimed)
-    assert "start" not in calls
+    assert calls == ["plan"] * len(claimed)                  # no worker: nothing started
     claimed.clear(), calls.clear()
     crossing.game.parallel_candidates = 1
     worker = simulate(crossing)
     np.testing.assert_array_equal(worker.states, alone.states)
     ticks = len(worker.times) - 1
-    assert len(claimed) == ticks
-    assert all(c is not None and c[1] == 0 for c in claimed)  # the worker's answer, every tick
-    assert calls == ["start", "plan"] * ticks                 # handed out before the planner plans
+    started = calls[0::2]
+    assert calls[1::2] == ["plan"] * ticks and len(started) == len(claimed) == ticks  # before the planner
+    assert started[0]  # and later whenever the worker is not still solving an abandoned task
+    assert [c is not None and c[1] == 0 for c in claimed] == started  # taken whenever started
 
 
 def test_a_qp_with_every_coupling_row_screened_out_still_solves(crossing):

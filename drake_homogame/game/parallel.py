@@ -18,11 +18,11 @@ and the worker gets no lane of a map until then). At the end the rule is applied
 index order on the final results, and a task excluded only by results it then drops is
 solved after all (a bound that is not a true one, like the arrival bound when a plan cuts a
 corner), so the kept results are those of solving one after the other, whatever the number
-of workers (and the same bit for bit: a solve depends on its task only). ``start`` hands
-one task to a worker ahead of the call it belongs to (the game's free candidate, while the
-planner plans in this process): the next ``solve_in_order`` takes its answer for a task
-identical to it (the same pickled bytes), and drops it otherwise. The workers start with the
-solver, which waits until they are ready (spawning and building the OCP takes a few
+of workers (with PIQP, the same bit for bit: its solve depends on its task only; OSQP
+warm-starts from the process's last duals). ``start`` hands one task to a free worker
+ahead of the call it belongs to (the game's free candidate, while the planner plans in this
+process): the next ``solve_in_order`` takes its answer for a task identical to it (the same
+pickled bytes), and drops it otherwise. The workers start with the solver, which waits until they are ready (spawning and building the OCP takes a few
 seconds: before the first tick, not in it). A worker that dies — or never starts: a script
 that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
 and its candidates are solved in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
@@ -121,14 +121,13 @@ class CandidateSolver:
         return free
 
     def start(self, fn, task: tuple) -> bool:
-        """Hand ``task`` (``fn(ocp, *task)``) to a worker now, ahead of the next
-        ``solve_in_order``, which takes its answer for an identical task (a worker still
-        solving abandoned tasks solves it after them); False (nothing sent) without a live
-        worker or with a task already started."""
+        """Hand ``task`` (``fn(ocp, *task)``) to a free worker now, ahead of the next
+        ``solve_in_order``, which takes its answer for an identical task; False (nothing
+        sent) without a free worker (one still solving an abandoned task could keep the tick
+        waiting) or with a task already started."""
         if self._started is not None:
             return False
-        free = self._free_workers()
-        for conn in free + sorted(set(self._conns) - set(free), key=lambda c: self._stale.get(c, 0)):
+        for conn in self._free_workers():
             message = bytes(ForkingPickler.dumps(("solve", fn, [task])))
             try:
                 conn.send_bytes(message)
@@ -140,9 +139,9 @@ class CandidateSolver:
         return False
 
     def _claim_started(self, fn, tasks: list):
-        """(connection, k, abandoned answers to come before its own) for the task ``start``
-        handed out if tasks[k] is identical to it, else None (its answer is then dropped when
-        it comes); either way no task is started any more."""
+        """(connection, k) for the task ``start`` handed out if tasks[k] is identical to it,
+        else None (its answer is then dropped when it comes); either way no task is started
+        any more."""
         if self._started is None:
             return None
         conn, message = self._started
@@ -150,7 +149,7 @@ class CandidateSolver:
         if conn in self._conns:
             for k, task in enumerate(tasks):
                 if bytes(ForkingPickler.dumps(("solve", fn, [task]))) == message:
-                    return conn, k, self._stale.pop(conn, 0)
+                    return conn, k
             self._stale[conn] = self._stale.get(conn, 0) + 1
         return None
 
@@ -187,10 +186,10 @@ class CandidateSolver:
         other (see the module docstring)."""
         n = len(tasks)
         results: list = [None] * n
-        busy: dict = {}  # connection: the tasks sent to its worker in the order it answers (None: abandoned)
+        busy: dict = {}  # connection: the tasks sent to its worker, in the order it answers them
         started = self._claim_started(fn, tasks)  # solved already, or being solved (``start``)
         if started is not None:
-            busy[started[0]] = [None] * started[2] + [started[1]]
+            busy[started[0]] = [started[1]]
         workers = self._free_workers()  # not one still solving an abandoned task
         upcoming = (k for k in range(n) if started is None or k != started[1])
         excluded = set()  # by the rule on the results in at the time
@@ -208,18 +207,15 @@ class CandidateSolver:
             workers.remove(conn)
             self._drop(conn)
             for k in ks:
-                if k is not None:
-                    results[k] = _solve(self.ocp, fn, tasks[k])
+                results[k] = _solve(self.ocp, fn, tasks[k])
 
         def receive(conn):
             ks = busy.pop(conn)
             try:
-                answer = conn.recv()
+                results[ks[0]] = conn.recv()[0]
             except (OSError, EOFError):
                 lost(conn, ks)
                 return
-            if ks[0] is not None:
-                results[ks[0]] = answer[0]
             if ks[1:]:
                 busy[conn] = ks[1:]
 
@@ -258,7 +254,7 @@ class CandidateSolver:
                     results[mine] = _solve(self.ocp, fn, tasks[mine])
                     continue
                 for conn, ks in list(busy.items()):  # excluded meanwhile: not waited for
-                    if skip is not None and all(k is None or skip(k, results[:k]) for k in ks):
+                    if skip is not None and all(skip(k, results[:k]) for k in ks):
                         busy.pop(conn)
                         self._stale[conn] = self._stale.get(conn, 0) + len(ks)
                         excluded.update(ks)
