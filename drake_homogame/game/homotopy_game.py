@@ -603,12 +603,14 @@ class HomotopyGame:
         return obstacles, box, ArrivalScoring(self.goals, s.simulation.goal_tolerance, s.homotopy.conflict_delay,
                                               self.separation, s.homotopy.conflict_min, beyond)
 
-    def _free_task(self, x: np.ndarray, m: dict, obstacles, box, scoring) -> tuple:
+    def _free_task(self, x: np.ndarray, m: dict, obstacles, box, scoring, retry=None) -> tuple:
         """``solve_candidate``'s arguments for the free candidate (players' states ``x``,
-        unpacked memory ``m``): the straight paths, its own cached plan; no plan needed."""
-        cached, retry, near = self._cached(m, self.K, None, int(round(m["cache_age"][0])))
-        return (self.scenario.control, x, self.straight_paths, cached, retry, True, obstacles, near,
-                False, None, box, scoring)
+        unpacked memory ``m``): the straight paths, its own cached plan; no plan needed.
+        ``retry``: solved again from the references if the warm start fails (None: as
+        ``_cached`` says)."""
+        cached, steps, near = self._cached(m, self.K, None, int(round(m["cache_age"][0])))
+        return (self.scenario.control, x, self.straight_paths, cached, steps, True, obstacles,
+                near if retry is None else retry, False, None, box, scoring)
 
     @property
     def starts_ahead(self) -> bool:
@@ -738,9 +740,8 @@ class HomotopyGame:
             # but no class is feasible: the baseline's own tick (with its retry) rather than a
             # fallback, unless (game.fallback nh-orca) its plan is the jam itself: then
             # NH-ORCA's step (below) gets the robots moving
-            cached, retry, _ = self._cached(m, K, None, cache_age)
             order.append(K)
-            tasks.append((s.control, x, paths[K], cached, retry, True, obstacles, True, False, None, box, scoring))
+            tasks.append(self._free_task(x, m, obstacles, box, scoring, retry=True))
             free = solve_candidate(self.ocp, *tasks[-1])
             jam = free.states if escapes and free.success and self._jammed(free.states, x, watch["caught"]) else None
             results.append(None if jam is not None else free)

@@ -22,8 +22,9 @@ of workers (with PIQP, the same bit for bit: its solve depends on its task only;
 warm-starts from the process's last duals). ``start`` hands one task to a free worker
 ahead of the call it belongs to (the game's free candidate, while the planner plans in this
 process): the next ``solve_in_order`` takes its answer for a task identical to it (the same
-pickled bytes), and drops it otherwise. The workers start with the solver, which waits until they are ready (spawning and building the OCP takes a few
-seconds: before the first tick, not in it). A worker that dies — or never starts: a script
+pickled bytes), and drops it otherwise. The workers start with the solver, which waits
+until they are ready (spawning and building the OCP takes a few seconds: before the first
+tick, not in it). A worker that dies — or never starts: a script
 that spawns processes needs ``if __name__ == "__main__":`` — is dropped with one warning,
 and its candidates are solved in the calling process: nothing is lost. ``close()`` stops the workers (``simulate`` does it
 for a diagram it built); there is no ``__del__``: run by the garbage collector in the middle
@@ -127,8 +128,8 @@ class CandidateSolver:
         waiting) or with a task already started."""
         if self._started is not None:
             return False
+        message = bytes(ForkingPickler.dumps(("solve", fn, [task])))
         for conn in self._free_workers():
-            message = bytes(ForkingPickler.dumps(("solve", fn, [task])))
             try:
                 conn.send_bytes(message)
             except (OSError, EOFError):

@@ -26,7 +26,7 @@ class PotentialGameMpc(LeafSystem):
     plan from the next tick on, for the planner; computed from the state only). The game's memory (previous plan,
     warm starts, previous homotopy class) lives in discrete state, so the system keeps no
     run-time data; ``game`` holds only the pre-built program (and the solve it started ahead
-of a tick). No solve in an output calc.
+    of a tick). No solve in an output calc.
     """
 
     def __init__(self, game, dt: float):
