@@ -83,6 +83,44 @@ def test_random_configurations_give_clear_distinct_paths_to_the_goal():
     assert checked > 600
 
 
+def test_the_class_search_gives_every_class_of_the_walks_with_its_shortest_walk():
+    """Against listing every walk start -> goal of at most 4 edges of the graph, each prefix
+    within one turn of every obstacle (the search's partial classes): the same classes, each
+    with the shortest walk's length."""
+    from drake_homogame.homotopy.planner import _class_search
+    from drake_homogame.homotopy.signatures import segment_angles
+    from drake_homogame.references import arc_lengths
+
+    rng = np.random.default_rng(7)
+    max_edges = 4
+    for trial in range(20):
+        n = 3 + trial % 2
+        pos, goals = _random_configuration(rng, n)
+        graph = build_agent_graph(0, pos, goals[0], P)
+        nodes, edges, centers = graph.nodes, graph.edges, pos[1:]
+        A0 = segment_angles(nodes[0], nodes, centers)
+        turns = np.rint((A0[:, None] + segment_angles(nodes[:, None], nodes[None], centers) - A0[None])
+                        / (2 * np.pi)).astype(int).tolist()  # (V, V, m): the triangle (start, u, v)
+        shortest = {}
+
+        def walk(u, partial, length, edges_left):
+            if u == 1:
+                shortest[partial] = min(shortest.get(partial, np.inf), length)
+                return
+            for v in np.flatnonzero(edges[u]).tolist() if edges_left else ():
+                step = tuple(a + b for a, b in zip(partial, turns[u][v]))
+                if all(abs(c) <= 1 for c in step):
+                    walk(v, step, length + float(np.hypot(*(nodes[v] - nodes[u]))), edges_left - 1)
+
+        walk(0, (0,) * len(centers), 0.0, max_edges)
+        found = _class_search(graph, centers, max_edges)
+        assert set(found) == set(shortest), trial
+        for code, path in found.items():
+            assert path[0] == 0 and path[-1] == 1 and all(edges[a, b] for a, b in zip(path, path[1:]))
+            assert len(path) - 1 <= max_edges
+            assert abs(arc_lengths(nodes[path])[-1] - shortest[code]) < 1e-9, (trial, code)
+
+
 def test_all_four_classes_around_two_separate_agents():
     pos = np.array([[-4.0, 0.0], [-1.5, 0.0], [1.5, 0.0]])
     paths = plan_agent(0, pos, np.array([4.0, 0.0]), P, STEP)

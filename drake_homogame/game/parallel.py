@@ -52,7 +52,7 @@ def _serve(conn, ocp_args: tuple) -> None:
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
-    import_module("drake_homogame.homotopy.planner")  # now, not in a tick: the planner maps agents here
+    import_module("drake_homogame.homotopy.planner").warm_up()  # now, not in a tick: the planner maps agents here
     conn.send("ready")
     while True:
         task = conn.recv()

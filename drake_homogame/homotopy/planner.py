@@ -27,6 +27,10 @@ paper), or where i will meet them (``planner.others: predicted``; ``plan_all``'s
   edges gets its shortest path without listing all paths:
   the class of a partial path start -> ... -> v is its winding relative to the segment
   start -> v, and an edge u -> v adds the winding of the triangle (start, u, v).
+* Steps 5-8 and the search's rounds are compiled with numba (``_graph_kernel``,
+  ``_class_rounds``): a graph has tens of nodes and a search a few hundred transitions, so
+  numpy's cost per call was most of their time. The arithmetic is numpy's, operation for
+  operation, so the graphs and paths are the same bit for bit.
 * Steps 13-15: B-spline smoothing (scipy ``splprep``, degree D_sp, smoothing S_sp) and
   discretization along arc length at v_ref * dt. A smoothed path that would enter a disk,
   change class or turn so tightly that its points bunch up is smoothed more or less, and in
@@ -42,20 +46,18 @@ sideways; the game's constraints, not the planner, keep the real separation.
 from __future__ import annotations
 
 import dataclasses as dc
-import functools
 import math
 from typing import Sequence
 
+import numba
 import numpy as np
 from scipy.interpolate import splev, splprep
 
 from ..config import PlannerConfig
 from ..references import arc_lengths, points_at_arc_length
 
-
 from .signatures import NAMES, segment_angles, straight_reference, swept_angles, winding_codes
 
-DENSE_STATES = 1 << 16  # the class search indexes its states directly up to this many (node, class) pairs
 NEAR_SHRINK = 0.5  # a disk's radius is at most this fraction of its distance to start or goal
 # the smoothing S_sp tried, times spline_smoothing, in order: after a tight turn / a cut corner
 SMOOTHER_FIRST = (1.0, 2.0, 4.0, 0.5, 0.25)
@@ -109,42 +111,121 @@ def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     return np.sqrt(acx, out=acx)
 
 
-@functools.lru_cache(maxsize=64)
-def _node_pairs(n: int) -> tuple:
-    """``np.triu_indices(n, 1)``, read-only, once per graph size (a graph's edge test)."""
-    u, v = np.triu_indices(n, 1)
-    u.setflags(write=False)
-    v.setflags(write=False)
-    return u, v
-
-
-def _segments_cross(a, b, c, d) -> np.ndarray:
-    """Whether segments a -> b (..., 2) properly cross segment c -> d (2,), or, with c and d
-    (n, 2), each of n segments: (..., n)."""
-    if np.ndim(c) == 2:
-        a, b = a[..., None, :], b[..., None, :]
-
-    def orient(p, q, r):
-        return (q[..., 0] - p[..., 0]) * (r[..., 1] - p[..., 1]) - (q[..., 1] - p[..., 1]) * (r[..., 0] - p[..., 0])
-    o1, o2 = orient(a, b, c), orient(a, b, d)
-    o3, o4 = orient(c, d, a), orient(c, d, b)
-    return (o1 * o2 < 0) & (o3 * o4 < 0)
-
-
 @dc.dataclass(frozen=True)
 class AgentGraph:
     """G^i = (V^i, E^i) of Algorithm 1, with what was decided while building it."""
 
-    nodes: np.ndarray       # (V, 2): start, goal, then the sampled nodes
-    labels: tuple           # per node: "start", "goal", "Q_{j}L", "Q_{j}R", "alt_{j}_{k}"
+    nodes: np.ndarray       # (V, 2): start, goal, then the sampled nodes (Q, G, alt per other agent)
     edges: np.ndarray       # (V, V) bool
     radii: np.ndarray       # (n_others,) disk radius per other agent (after shrinking)
     composite: tuple        # pairs (j, k) of agent indices forming composite obstacles
 
 
+@numba.njit(cache=True)
+def _clear_of(qx: float, qy: float, centers: np.ndarray, reach2: np.ndarray) -> bool:
+    """Whether the point (qx, qy) is outside every disk (squared radii ``reach2``)."""
+    for k in range(len(centers)):
+        dx, dy = centers[k, 0] - qx, centers[k, 1] - qy
+        if not dx * dx + dy * dy >= reach2[k]:
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def _graph_kernel(sx: float, sy: float, gx: float, gy: float, centers: np.ndarray,
+                  radii: np.ndarray, node_offset: float):
+    """Steps 5-8 of ``build_agent_graph`` (compiled, see the module docstring): (nodes (V, 2),
+    edges (V, V), composite pairs (P, 2) of center indices)."""
+    n = len(centers)
+    reach2 = np.empty(n)
+    for k in range(n):
+        reach2[k] = (radii[k] - 1e-12) * (radii[k] - 1e-12)
+    nodes = np.empty((2 + 4 * n, 2))
+    nodes[0, 0], nodes[0, 1], nodes[1, 0], nodes[1, 1] = sx, sy, gx, gy
+    V = 2
+    composite = np.empty((4 * n, 2), np.int64)
+    P = 0
+    for j in range(n):
+        cx, cy = centers[j, 0], centers[j, 1]
+        for side in range(2):  # Q_{ij}: seen from the start; G_{ij}: from the goal
+            dx, dy = (cx - sx, cy - sy) if side == 0 else (cx - gx, cy - gy)
+            norm = max(np.sqrt(dx * dx + dy * dy), 1e-12)
+            dx, dy = dx / norm, dy / norm
+            for offset in (node_offset, -node_offset):  # L, R: along d_ij^perp = (-dy, dx)
+                qx, qy = cx + offset * -dy, cy + offset * dx
+                if _clear_of(qx, qy, centers, reach2):
+                    nodes[V, 0], nodes[V, 1] = qx, qy
+                    V += 1
+                    continue
+                # blocked: the nearest agent k != j whose disk holds q (ties: the first)
+                k_of, nearest = -1, np.inf
+                for k in range(n):
+                    if k != j:
+                        ex, ey = centers[k, 0] - qx, centers[k, 1] - qy
+                        d = np.sqrt(ex * ex + ey * ey)
+                        if d < radii[k] - 1e-12 and d < nearest:
+                            k_of, nearest = k, d
+                if k_of < 0:
+                    continue
+                ax, ay = 0.5 * (cx + centers[k_of, 0]), 0.5 * (cy + centers[k_of, 1])
+                if _clear_of(ax, ay, centers, reach2):  # Q_{ij,alt}
+                    nodes[V, 0], nodes[V, 1] = ax, ay
+                    V += 1
+                else:
+                    composite[P, 0], composite[P, 1] = min(j, k_of), max(j, k_of)
+                    P += 1
+    # Duplicate alt nodes (from j's and k's side) add nothing: keep each first occurrence
+    # (and the start and the goal, however close), equal to 9 decimals.
+    rounded = np.rint(nodes[:V] * 1e9) / 1e9
+    keep = np.empty(V, np.int64)
+    K = 0
+    for a in range(V):
+        fresh = True
+        if a >= 2:
+            for b in range(K):
+                if rounded[keep[b], 0] == rounded[a, 0] and rounded[keep[b], 1] == rounded[a, 1]:
+                    fresh = False
+                    break
+        if fresh:
+            keep[K] = a
+            K += 1
+    nodes = nodes[keep[:K]]
+    # An edge clears every disk by its radius and crosses no composite pair (symmetric).
+    edges = np.zeros((K, K), np.bool_)
+    for u in range(K):
+        ax, ay = nodes[u, 0], nodes[u, 1]
+        for v in range(u + 1, K):
+            bx, by = nodes[v, 0], nodes[v, 1]
+            abx, aby = bx - ax, by - ay
+            denom = max(abx * abx + aby * aby, 1e-300)
+            ok = True
+            for k in range(n):
+                acx, acy = ax - centers[k, 0], ay - centers[k, 1]
+                t = min(max(-(acx * abx + acy * aby) / denom, 0.0), 1.0)
+                acx, acy = acx + t * abx, acy + t * aby
+                if not np.sqrt(acx * acx + acy * acy) >= radii[k] - 1e-9:
+                    ok = False
+                    break
+            for p in range(P):
+                if not ok:
+                    break
+                c0x, c0y = centers[composite[p, 0], 0], centers[composite[p, 0], 1]
+                c1x, c1y = centers[composite[p, 1], 0], centers[composite[p, 1], 1]
+                o1 = abx * (c0y - ay) - aby * (c0x - ax)
+                o2 = abx * (c1y - ay) - aby * (c1x - ax)
+                o3 = (c1x - c0x) * (ay - c0y) - (c1y - c0y) * (ax - c0x)
+                o4 = (c1x - c0x) * (by - c0y) - (c1y - c0y) * (bx - c0x)
+                ok = not (o1 * o2 < 0 and o3 * o4 < 0)
+            edges[u, v] = edges[v, u] = ok
+    edges[:, 0] = False   # never return to the start
+    edges[1, :] = False   # paths end at the goal
+    return nodes, edges, composite[:P]
+
+
 def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
                       params: PlannerConfig) -> AgentGraph:
     """Algorithm 1, steps 4-8, for agent ``i`` among ``positions`` (N, 2)."""
+    positions, goal = np.asarray(positions, float), np.asarray(goal, float)
     N = len(positions)
     others = [j for j in range(N) if j != i]
     p_i = positions[i]
@@ -154,76 +235,10 @@ def build_agent_graph(i: int, positions: np.ndarray, goal: np.ndarray,
     radii = np.minimum(r, NEAR_SHRINK * np.minimum(
         np.sqrt(to_start[:, 0] * to_start[:, 0] + to_start[:, 1] * to_start[:, 1]),
         np.sqrt(to_goal[:, 0] * to_goal[:, 0] + to_goal[:, 1] * to_goal[:, 1])))
-
-    cx, cy, reach2 = centers[:, 0], centers[:, 1], (radii - 1e-12) ** 2
-
-    def clear(q):
-        """Whether each point q (..., 2) is outside every disk."""
-        dx, dy = cx - q[..., 0, None], cy - q[..., 1, None]
-        return np.all(dx * dx + dy * dy >= reach2, axis=-1)
-
-    # Q_{ij,L/R}: perpendicular to d_ij, the direction from p_i to p_j (the paper's nodes);
-    # G_{ij,L/R}: the same seen from agent i's goal, so that a detour can turn back to it.
-    # All 4 (N - 1) candidates at once, in the order j, (Q, G), (L, R).
-    pj = np.repeat(centers, 2, axis=0)
-    d = np.empty_like(pj)                                                # (2(N-1), 2)
-    d[0::2], d[1::2] = to_start, to_goal
-    d = d / np.maximum(np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1]), 1e-12)[:, None]
-    perp = np.empty_like(d)
-    perp[:, 0], perp[:, 1] = -d[:, 1], d[:, 0]
-    offset = np.array([1.0, -1.0]) * params.node_offset
-    cand = (pj[:, None, :] + offset[None, :, None] * perp[:, None, :]).reshape(-1, 2)
-    is_clear = clear(cand)
-    # Blocked candidates (all at once): the nearest agent k (not i, j) whose disk holds q
-    # (ties: the first in index order); the midpoint of j and k is the alt node if clear,
-    # else j and k form a composite obstacle.
-    blocked = np.flatnonzero(~is_clear)
-    gap = centers[None, :, :] - cand[blocked, None, :]
-    near = np.sqrt(np.sum(gap * gap, axis=-1))                           # (B, N - 1)
-    inside = near < radii - 1e-12
-    inside[np.arange(blocked.size), blocked // 4] = False                # k != j
-    has = inside.any(axis=1)
-    k_of = np.argmin(np.where(inside, near, np.inf), axis=1)
-    alt = 0.5 * (centers[blocked // 4] + centers[k_of])
-    alt_clear = clear(alt)
-    status = np.where(is_clear, 0, -1)                                   # 0: Q node, 1: alt, 2: composite
-    status[blocked[has]] = np.where(alt_clear[has], 1, 2)
-    where = np.full(len(cand), -1)
-    where[blocked] = np.arange(blocked.size)
-    nodes, labels, composite = [p_i, goal], ["start", "goal"], set()
-    for n in np.flatnonzero(status >= 0):
-        j = others[n // 4]
-        if status[n] == 0:
-            nodes.append(cand[n]); labels.append(f"{'QG'[n // 2 % 2]}_{j}{'LR'[n % 2]}")
-            continue
-        k = others[k_of[where[n]]]
-        if status[n] == 1:
-            nodes.append(alt[where[n]]); labels.append(f"alt_{min(j, k)}_{max(j, k)}")
-        else:
-            composite.add((min(j, k), max(j, k)))
-    nodes = np.array(nodes)
-    # Duplicate alt nodes (from j's and k's side) add nothing: keep each first occurrence
-    # (and the start and the goal, however close).
-    seen, keep = set(), []
-    for n, row in enumerate(map(tuple, np.round(nodes, 9).tolist())):
-        if row not in seen or n < 2:
-            seen.add(row); keep.append(n)
-    nodes, labels = nodes[keep], tuple(labels[n] for n in keep)
-
-    # The edge test is symmetric: each pair u < v once, the crossing test only where the
-    # disks are cleared.
-    u, v = _node_pairs(len(nodes))
-    a, b = nodes[u], nodes[v]
-    ok = np.all(_segment_point_distance(a, b, centers) >= radii - 1e-9, axis=-1)
-    if composite:
-        jk = np.array(sorted(composite))
-        tested = np.flatnonzero(ok)
-        ok[tested] = ~np.any(_segments_cross(a[tested], b[tested], positions[jk[:, 0]], positions[jk[:, 1]]), axis=-1)
-    edges = np.zeros((len(nodes), len(nodes)), bool)
-    edges[u, v] = edges[v, u] = ok
-    edges[:, 0] = False   # never return to the start
-    edges[1, :] = False   # paths end at the goal
-    return AgentGraph(nodes, labels, edges, radii, tuple(sorted(composite)))
+    nodes, edges, pairs = _graph_kernel(float(p_i[0]), float(p_i[1]), float(goal[0]), float(goal[1]),
+                                        np.ascontiguousarray(centers), radii, float(params.node_offset))
+    composite = {(others[j], others[k]) for j, k in pairs.tolist()}
+    return AgentGraph(nodes, edges, radii, tuple(sorted(composite)))
 
 
 def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: PlannerConfig) -> tuple:
@@ -240,16 +255,111 @@ def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: Plann
     return tuple(sorted(others[n] for n in order[:params.neighbours]))
 
 
-def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: dict | None = None):
-    """Shortest path start -> goal per reachable class; returns {codes: node list}.
+@numba.njit(cache=True)
+def _class_rounds(edges: np.ndarray, tri: np.ndarray, seg_len: np.ndarray, max_edges: int):
+    """The rounds of ``_class_search`` (compiled: a few hundred transitions a graph). Returns
+    (goal classes, sorted; their paths, concatenated; each path's end; expanded, transitions,
+    states). A state's key is v 3^m + c; the stored states are those reached."""
+    V, m = tri.shape[0], tri.shape[2]
+    C = 3 ** m
+    powers = np.empty(m, np.int64)
+    for k in range(m):
+        powers[k] = 3 ** k
+    step_c = np.zeros((V, V), np.int64)  # an edge's change of the class index
+    for u in range(V):
+        for v in range(V):
+            for k in range(m):
+                step_c[u, v] += tri[u, v, k] * powers[k]
+    zero = (C - 1) // 2  # all digits 0 -> (0+1) * 3^k summed
+    slot = {zero: 0}  # reached state key -> its index in dist, pred_u, pred_c
+    dist, pred_u, pred_c = [0.0], [-1], [-1]
+    us, cs, ds = [0], [zero], [0.0]  # the frontier, in key order
+    expanded = transitions = 0
+    for _ in range(max_edges):
+        if len(us) == 0:
+            break
+        expanded += len(us)
+        # Transitions (frontier state, v) along its out-edges, state by state; per target
+        # state the cheapest (ties: the first).
+        best = {-1: -1}
+        t_cand, t_src, t_v, t_c = [0.0], [0], [0], [0]
+        for f in range(len(us)):
+            u, c = us[f], cs[f]
+            for v in range(V):
+                if not edges[u, v]:
+                    continue
+                within = True
+                for k in range(m):
+                    digit = (c // powers[k]) % 3 - 1 + tri[u, v, k]
+                    if digit > 1 or digit < -1:
+                        within = False
+                        break
+                if not within:
+                    continue
+                key = v * C + c + step_c[u, v]
+                cand = ds[f] + seg_len[u, v]
+                n = len(t_cand)
+                if key not in best or cand < t_cand[best[key]]:
+                    best[key] = n
+                t_cand.append(cand)
+                t_src.append(f)
+                t_v.append(v)
+                t_c.append(c + step_c[u, v])
+        transitions += len(t_cand) - 1
+        if len(t_cand) == 1:
+            break
+        best.pop(-1)
+        keys = np.array(list(best.keys()))
+        keys.sort()
+        next_us, next_cs, next_ds = [0], [0], [0.0]
+        for key in keys:
+            n = best[key]
+            tl, f = t_cand[n], t_src[n]
+            s = slot.get(key, -1)
+            if s >= 0 and not tl < dist[s] - 1e-12:
+                continue
+            if s < 0:
+                s = len(dist)
+                slot[key] = s
+                dist.append(tl)
+                pred_u.append(us[f])
+                pred_c.append(cs[f])
+            else:
+                dist[s], pred_u[s], pred_c[s] = tl, us[f], cs[f]
+            if t_v[n] != 1:  # the goal is not expanded further
+                next_us.append(t_v[n])
+                next_cs.append(t_c[n])
+                next_ds.append(tl)
+        us, cs, ds = next_us[1:], next_cs[1:], next_ds[1:]
+    goal = []
+    for key in slot:
+        if C <= key < 2 * C:
+            goal.append(key - C)
+    classes = np.array(goal, np.int64)
+    classes.sort()
+    paths, ends = [0], [0]
+    for c in classes:
+        path = [1]
+        v, cc = 1, c
+        while v != 0:
+            s = slot[v * C + cc]
+            v, cc = pred_u[s], pred_c[s]
+            path.append(v)
+        paths.extend(path[::-1])
+        ends.append(len(paths) - 1)
+    return (classes, np.array(paths[1:], np.int64), np.array(ends[1:], np.int64),
+            expanded, transitions, len(slot))
 
-    States (node v, partial class c: base-3 digits, one per center) have the key v 3^m + c;
-    up to DENSE_STATES of them are indexed by key directly (reached: finite distance), beyond
-    that only those reached are stored, sorted by key, so memory and work follow the states
-    reached, not the 3^m classes. Rounds of relaxation along one more edge, at most
-    ``max_edges``; per state the cheapest transition (ties: the first in key order). ``work``
-    (optional) accumulates ``expanded`` (states expanded), ``transitions`` (edges tried) and
-    ``states`` (reached).
+
+def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: dict | None = None):
+    """Shortest path start -> goal per reachable class; returns {codes: node list}, in class order.
+
+    States are (node v, partial class c: base-3 digits, one per center); only those reached
+    are stored, so memory and work follow the states reached, not the 3^m classes. Rounds of
+    relaxation along one more edge, at most ``max_edges``; per state the cheapest transition
+    (ties: the first, frontier states in key order v 3^m + c). ``work`` (optional)
+    accumulates ``expanded`` (states expanded), ``transitions`` (edges tried) and ``states``
+    (reached).
     """
     nodes, edges = graph.nodes, graph.edges
     V, m = len(nodes), len(centers)
@@ -263,95 +373,15 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
     tri = np.zeros((V, V, m), np.int64)
     tri[eu, ev] = np.rint((A0[eu] + segment_angles(nodes[eu], nodes[ev], centers) - A0[ev])
                           / (2 * np.pi))
-    C = 3 ** m
-    powers = 3 ** np.arange(m, dtype=np.int64)
-    step_c = tri @ powers   # (V, V): an edge's change of the class index
-    zero = (C - 1) // 2  # all digits 0 -> (0+1) * 3^k summed
     delta = nodes[:, None, :] - nodes[None, :, :]
     seg_len = np.sqrt(delta[..., 0] * delta[..., 0] + delta[..., 1] * delta[..., 1])
-
-    def digits(c):
-        return (c[:, None] // powers) % 3 - 1
-
-    # reached states: distance, predecessor (node, class); indexed by key directly while the
-    # V 3^m states are few (DENSE_STATES: cheaper than searching), else kept sorted by key
-    dense = V * C <= DENSE_STATES
-    if dense:
-        keys = None
-        dist = np.full(V * C, np.inf)
-        dist[zero] = 0.0
-        pred_u, pred_c = np.empty(V * C, np.int64), np.empty(V * C, np.int64)  # read once reached
-    else:
-        keys = np.array([zero], dtype=np.int64)
-        dist = np.zeros(1)
-        pred_u, pred_c = np.full(1, -1, dtype=np.int64), np.full(1, -1, dtype=np.int64)
-    us, cs, ds = np.zeros(1, np.int64), np.array([zero], np.int64), np.zeros(1)   # the frontier
-    expanded = transitions = 0
-    for _ in range(max_edges):
-        if us.size == 0:
-            break
-        expanded += us.size
-        # Candidate transitions (frontier state, v) along its out-edges, state by state.
-        f_idx, target_v = np.nonzero(edges[us])
-        source_u = us[f_idx]
-        within = np.all(np.abs(digits(cs[f_idx]) + tri[source_u, target_v]) <= 1, axis=-1)
-        f_idx, target_v, source_u = f_idx[within], target_v[within], source_u[within]
-        transitions += f_idx.size
-        if f_idx.size == 0:
-            break
-        target_c = cs[f_idx] + step_c[source_u, target_v]
-        cand = ds[f_idx] + seg_len[source_u, target_v]
-        # Per target state, the cheapest transition (ties: the first); states in key order.
-        key = target_v * C + target_c
-        order = np.lexsort((cand, key))
-        sorted_key = key[order]
-        first = np.empty(len(order), bool)
-        first[0] = True
-        np.not_equal(sorted_key[1:], sorted_key[:-1], out=first[1:])
-        best = order[first]
-        tk, tv, tc, tl, src = key[best], target_v[best], target_c[best], cand[best], f_idx[best]
-        if dense:
-            better = tl < dist[tk] - 1e-12
-            at, src = tk[better], src[better]
-            dist[at] = tl[better]
-            pred_u[at], pred_c[at] = us[src], cs[src]
-        else:
-            at = np.searchsorted(keys, tk)
-            found = at < len(keys)
-            found[found] = keys[at[found]] == tk[found]
-            old = np.full(len(tk), np.inf)
-            old[found] = dist[at[found]]
-            better = tl < old - 1e-12
-            update = better & found
-            dist[at[update]] = tl[update]
-            pred_u[at[update]], pred_c[at[update]] = us[src[update]], cs[src[update]]
-            new = better & ~found
-            keys = np.insert(keys, at[new], tk[new])
-            dist = np.insert(dist, at[new], tl[new])
-            pred_u = np.insert(pred_u, at[new], us[src[new]])
-            pred_c = np.insert(pred_c, at[new], cs[src[new]])
-        go_on = better & (tv != 1)  # the goal is not expanded further
-        us, cs, ds = tv[go_on], tc[go_on], tl[go_on]
+    classes, flat, ends, expanded, transitions, states = _class_rounds(edges, tri, seg_len, max_edges)
     if work is not None:
-        states = int(np.isfinite(dist).sum()) if dense else len(keys)
         for name, value in (("expanded", expanded), ("transitions", transitions), ("states", states)):
             work[name] = work.get(name, 0) + int(value)
-
-    out = {}
-    if dense:
-        goal_classes = np.flatnonzero(np.isfinite(dist[C:2 * C]))
-    else:
-        lo, hi = np.searchsorted(keys, [C, 2 * C])
-        goal_classes = keys[lo:hi] - C
-    for c, code in zip(goal_classes.tolist(), digits(goal_classes).tolist()):  # in class order
-        path, v, cc = [1], 1, c
-        while v != 0:
-            k = v * C + cc
-            k = k if dense else int(np.searchsorted(keys, k))
-            v, cc = int(pred_u[k]), int(pred_c[k])
-            path.append(v)
-        out[tuple(code)] = path[::-1]
-    return out
+    codes = (classes[:, None] // 3 ** np.arange(m, dtype=np.int64)) % 3 - 1
+    paths = np.split(flat, ends[:-1])
+    return {tuple(code): path.tolist() for code, path in zip(codes.tolist(), paths)}
 
 
 def _grid(stop: float, num: int) -> np.ndarray:
@@ -540,3 +570,9 @@ def plan_all(positions: np.ndarray, goals: np.ndarray, params: PlannerConfig,
     if pool is not None and pool.live_workers:
         return pool.map(plan_agent, args)
     return [plan_agent(*a) for a in args]
+
+
+def warm_up() -> None:
+    """Compile the planner's numba kernels now (or load them from numba's cache, about 0.3 s
+    in a fresh process; compiling them takes seconds, once per install), not in a tick."""
+    plan_agent(0, np.array([[-4.0, 0.0], [-1.5, 0.0], [1.5, 0.0]]), np.array([4.0, 0.0]), PlannerConfig(), 0.1)

@@ -10,6 +10,7 @@ from ..config import Scenario
 from ..dynamics import STATE_SIZE
 from ..prediction import Roles
 from ..homotopy import HomotopyPlan, plan_for_players
+from ..homotopy.planner import warm_up
 
 
 class HomotopyPlanner(LeafSystem):
@@ -27,6 +28,7 @@ class HomotopyPlanner(LeafSystem):
         """``pool``: worker processes to plan the agents on (the homotopy game's, when
         ``game.parallel_candidates`` > 0; see ``homotopy.planner.plan_all``)."""
         super().__init__()
+        warm_up()  # the planner's compiled kernels: before the first tick, not in it
         self._scenario = scenario
         self._pool = pool
         self._N = scenario.num_agents
