@@ -34,6 +34,8 @@ program.
 
 from __future__ import annotations
 
+import os
+import sys
 import warnings
 from importlib import import_module
 from multiprocessing import get_context
@@ -64,6 +66,15 @@ def _serve(conn, ocp_args: tuple) -> None:
             conn.send([_solve(ocp, task[1], t) for t in task[2]])
 
 
+def _worker(conn, ocp_args: tuple) -> None:
+    """A worker process: ``_serve``, then out without the interpreter's teardown (it has
+    nothing to clean up; unloading numba's compiled planner kernels took ~0.3 s of every stop)."""
+    _serve(conn, ocp_args)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
 def _solve(ocp, fn, task: tuple):
     return ocp.solve(*task) if fn is None else fn(ocp, *task)
 
@@ -91,10 +102,11 @@ class CandidateSolver:
         ctx = get_context("spawn")
         for _ in range(self.workers):
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_serve, args=(child, self.ocp_args), daemon=True)
+            proc = ctx.Process(target=_worker, args=(child, self.ocp_args), daemon=True)
             proc.start()
             self._conns.append(parent)
             self._procs.append(proc)
+        import_module("drake_homogame.homotopy.planner").warm_up()  # this process's, while they start
         for conn in list(self._conns):  # wait here, not in the first tick
             try:
                 if not (conn.poll(READY_TIMEOUT) and conn.recv() == "ready"):

@@ -111,6 +111,15 @@ def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.n
     return np.sqrt(acx, out=acx)
 
 
+def _compiled(fn):
+    """``numba.njit``, cached on disk (the package's ``__pycache__``, else numba's user-wide
+    cache directory); compiled anew in each process where neither is writable."""
+    try:
+        return numba.njit(cache=True)(fn)
+    except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+        return numba.njit(fn)
+
+
 @dc.dataclass(frozen=True)
 class AgentGraph:
     """G^i = (V^i, E^i) of Algorithm 1, with what was decided while building it."""
@@ -121,7 +130,7 @@ class AgentGraph:
     composite: tuple        # pairs (j, k) of agent indices forming composite obstacles
 
 
-@numba.njit(cache=True)
+@_compiled
 def _clear_of(qx: float, qy: float, centers: np.ndarray, reach2: np.ndarray) -> bool:
     """Whether the point (qx, qy) is outside every disk (squared radii ``reach2``)."""
     for k in range(len(centers)):
@@ -131,7 +140,7 @@ def _clear_of(qx: float, qy: float, centers: np.ndarray, reach2: np.ndarray) -> 
     return True
 
 
-@numba.njit(cache=True)
+@_compiled
 def _graph_kernel(sx: float, sy: float, gx: float, gy: float, centers: np.ndarray,
                   radii: np.ndarray, node_offset: float):
     """Steps 5-8 of ``build_agent_graph`` (compiled, see the module docstring): (nodes (V, 2),
@@ -255,7 +264,7 @@ def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: Plann
     return tuple(sorted(others[n] for n in order[:params.neighbours]))
 
 
-@numba.njit(cache=True)
+@_compiled
 def _class_rounds(edges: np.ndarray, tri: np.ndarray, seg_len: np.ndarray, max_edges: int):
     """The rounds of ``_class_search`` (compiled: a few hundred transitions a graph). Returns
     (goal classes, sorted; their paths, concatenated; each path's end; expanded, transitions,
@@ -375,7 +384,9 @@ def _class_search(graph: AgentGraph, centers: np.ndarray, max_edges: int, work: 
                           / (2 * np.pi))
     delta = nodes[:, None, :] - nodes[None, :, :]
     seg_len = np.sqrt(delta[..., 0] * delta[..., 0] + delta[..., 1] * delta[..., 1])
-    classes, flat, ends, expanded, transitions, states = _class_rounds(edges, tri, seg_len, max_edges)
+    if V * 3 ** m >= 2 ** 63:  # the state keys v 3^m + c are int64
+        raise ValueError(f"planner.neighbours: {m} neighbours with {V} nodes are too many for the class search")
+    classes, flat, ends, expanded, transitions, states = _class_rounds(edges, tri, seg_len, int(max_edges))
     if work is not None:
         for name, value in (("expanded", expanded), ("transitions", transitions), ("states", states)):
             work[name] = work.get(name, 0) + int(value)
