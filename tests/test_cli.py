@@ -27,14 +27,15 @@ def _start(args, cwd):
 
 
 @pytest.mark.parametrize("args", [["--set", "game.solver=snopt"],  # a 30 s run
-                                  ["--agents", "6", "--set", "game.parallel_candidates=1"]],  # 15 s
+                                  # 16 s of simulated time, paced at real time: still running at 6 s
+                                  ["--agents", "6", "--set", "game.parallel_candidates=1", "--realtime-rate", "1"]],
                          ids=["snopt", "sqp-rti-with-a-worker"])
 def test_ctrl_c_ends_a_run_within_2_s_with_exit_130_and_its_metrics(tmp_path, args):
     from drake_homogame.mcap_log import read_mcap
 
     out = tmp_path / "run"
     proc = _start(["run", "--out", str(out), "--mcap", str(out / "run.mcap")] + args, tmp_path)
-    time.sleep(3.0)  # past building the diagram (and starting the worker): in the Simulator
+    time.sleep(6.0)  # past building the diagram (3-4 s with a worker): in the Simulator
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)

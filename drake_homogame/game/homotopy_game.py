@@ -278,7 +278,9 @@ class HomotopyGame:
                      "with_distance": self.free, "obstacles": len(roles.predicted),
                      "obstacle_margin": obstacle_margin(scenario)})
         self.ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
-        self.solver = CandidateSolver(self.ocp, ocp_args, scenario.game.parallel_candidates)
+        # with a free candidate, the worker holds it while the planner plans: the planner
+        # plans in this process (``start_ahead``)
+        self.solver = CandidateSolver(self.ocp, ocp_args, scenario.game.parallel_candidates, plans=not self.free)
         C = N - 1  # codes per agent (scenarios have at least 2 agents)
         self._packer = Packer({
             **PlanMemory.shapes(P, T),

@@ -46,15 +46,16 @@ from ..interrupt import ignore_sigint
 from ..threads import pin_blas_threads
 
 
-def _serve(conn, ocp_args: tuple) -> None:
-    """Worker loop: build the OCP once, then answer ("solve", ocp.solve arguments) and
-    ("map", fn, argument tuples) until told to stop."""
+def _serve(conn, ocp_args: tuple, plans: bool = True) -> None:
+    """Worker loop: build the OCP once (and, ``plans``, load the planner's kernels), then
+    answer ("solve", ocp.solve arguments) and ("map", fn, argument tuples) until told to stop."""
     pin_blas_threads()
     ignore_sigint()
     from . import make_ocp
 
     ocp = make_ocp(*ocp_args[:5], **ocp_args[5])
-    import_module("drake_homogame.homotopy.planner").warm_up()  # now, not in a tick: the planner maps agents here
+    if plans:  # now, not in a tick: the planner maps agents here
+        import_module("drake_homogame.homotopy.planner").warm_up()
     conn.send("ready")
     while True:
         task = conn.recv()
@@ -66,10 +67,10 @@ def _serve(conn, ocp_args: tuple) -> None:
             conn.send([_solve(ocp, task[1], t) for t in task[2]])
 
 
-def _worker(conn, ocp_args: tuple) -> None:
+def _worker(conn, ocp_args: tuple, plans: bool) -> None:
     """A worker process: ``_serve``, then out without the interpreter's teardown (it has
     nothing to clean up; unloading numba's compiled planner kernels took ~0.3 s of every stop)."""
-    _serve(conn, ocp_args)
+    _serve(conn, ocp_args, plans)
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
@@ -87,8 +88,11 @@ class CandidateSolver:
     """``solve_in_order(tasks)`` = ``[ocp.solve(*t) for t in tasks]``, spread over processes;
     ``map`` for other per-item work (the planner's agents)."""
 
-    def __init__(self, ocp, ocp_args: tuple, workers: int):
+    def __init__(self, ocp, ocp_args: tuple, workers: int, plans: bool = True):
+        """``plans``: whether ``map`` may use the workers (else it runs in this process, and
+        the workers do not load the planner: 0.5 s less to start them)."""
         self.ocp = ocp                  # the calling process's own instance
+        self.plans = plans
         self.ocp_args = ocp_args        # make_ocp(*ocp_args[:5], **ocp_args[5]) in each worker
         self.workers = max(0, int(workers))
         self._conns: list = []
@@ -102,7 +106,7 @@ class CandidateSolver:
         ctx = get_context("spawn")
         for _ in range(self.workers):
             parent, child = ctx.Pipe()
-            proc = ctx.Process(target=_worker, args=(child, self.ocp_args), daemon=True)
+            proc = ctx.Process(target=_worker, args=(child, self.ocp_args, self.plans), daemon=True)
             proc.start()
             self._conns.append(parent)
             self._procs.append(proc)
@@ -170,7 +174,7 @@ class CandidateSolver:
         """Send free worker w (1, 2, ...) its lane ``items[w::lanes]`` of a map; returns
         ``lanes`` and the (w, connection) pairs sent. A lane not sent (no such worker, or it
         died) is this process's to do; a worker still busy gets none."""
-        free = self._free_workers()
+        free = self._free_workers() if self.plans else []
         lanes = len(free) + 1
         sent = []
         for w, conn in enumerate(free, start=1):
@@ -324,5 +328,5 @@ class CandidateSolver:
         self._conns, self._procs, self._stale, self._started = [], [], {}, None
 
     def __getstate__(self):  # a pickled copy gets no processes
-        return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0,
+        return {"ocp": self.ocp, "ocp_args": self.ocp_args, "workers": 0, "plans": self.plans,
                 "_conns": [], "_procs": [], "_stale": {}, "_started": None}
