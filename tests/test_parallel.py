@@ -166,3 +166,19 @@ def test_no_task_starts_ahead_on_a_worker_still_solving_an_abandoned_one():
         assert solver.solve_in_order([(7, 0.0)], _solve_where)[0].by != "MainThread"
     finally:
         solver.close()
+
+
+def test_a_solver_that_does_not_plan_keeps_the_planners_map_in_this_process():
+    # the game with a free candidate (plans=False): its worker holds the free candidate's task
+    # while the planner plans, so it never gets a lane of the map, but still solves candidates
+    solver = _with_a_worker()
+    solver.plans = False
+    try:
+        mapped = solver.map(_solve_where, [(None, k, 0.0) for k in range(4)])
+        assert [r.cost for r in mapped] == [0, 1, 2, 3]
+        assert {r.by for r in mapped} == {"MainThread"}
+        kept = solver.solve_in_order([(10, 0.2), (20, 0.2)], _solve_where)
+        assert [r.cost for r in kept] == [10, 20]
+        assert len({r.by for r in kept}) == 2                 # one of them in the worker
+    finally:
+        solver.close()
