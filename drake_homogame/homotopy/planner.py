@@ -93,8 +93,8 @@ def _readonly(a: np.ndarray) -> np.ndarray:
 
 
 def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Distance from each segment (..., 2) a -> b (same shapes) to each point c (n, 2): (..., n).
-    Per coordinate (contiguous arrays: the pairs x n edge test of step 8 is most of a graph)."""
+    """Distance from each segment (..., 2) a -> b (same shapes) to each point c (n, 2): (..., n)
+    (``neighbourhood``: agent i's straight line to the others)."""
     ax, ay = a[..., 0, None], a[..., 1, None]
     abx = (b[..., 0] - a[..., 0])[..., None]
     aby = (b[..., 1] - a[..., 1])[..., None]
