@@ -92,25 +92,6 @@ def _readonly(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _segment_point_distance(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
-    """Distance from each segment (..., 2) a -> b (same shapes) to each point c (n, 2): (..., n)
-    (``neighbourhood``: agent i's straight line to the others)."""
-    ax, ay = a[..., 0, None], a[..., 1, None]
-    abx = (b[..., 0] - a[..., 0])[..., None]
-    aby = (b[..., 1] - a[..., 1])[..., None]
-    acx, acy = ax - c[:, 0], ay - c[:, 1]
-    denom = np.maximum(abx * abx + aby * aby, 1e-300)
-    t = acx * abx
-    t += acy * aby
-    t = np.minimum(np.maximum(-t / denom, 0.0), 1.0)
-    acx += t * abx
-    acy += t * aby
-    acx *= acx
-    acy *= acy
-    acx += acy
-    return np.sqrt(acx, out=acx)
-
-
 def _compiled(fn):
     """``numba.njit``, cached on disk (the package's ``__pycache__``, else numba's user-wide
     cache directory); compiled anew in each process where neither is writable."""
@@ -118,6 +99,26 @@ def _compiled(fn):
         return numba.njit(cache=True)(fn)
     except RuntimeError:  # numba: "cannot cache function ...: no locator available"
         return numba.njit(fn)
+
+
+@_compiled
+def _segment_distance(ax: float, ay: float, bx: float, by: float, px: float, py: float) -> float:
+    """Distance from the segment a -> b to the point p (step 8's edge test, ``neighbourhood``)."""
+    abx, aby = bx - ax, by - ay
+    denom = max(abx * abx + aby * aby, 1e-300)
+    acx, acy = ax - px, ay - py
+    t = min(max(-(acx * abx + acy * aby) / denom, 0.0), 1.0)
+    acx, acy = acx + t * abx, acy + t * aby
+    return np.sqrt(acx * acx + acy * acy)
+
+
+@_compiled
+def _segment_distances(ax: float, ay: float, bx: float, by: float, points: np.ndarray) -> np.ndarray:
+    """``_segment_distance`` from the segment a -> b to each of ``points`` (n, 2)."""
+    out = np.empty(len(points))
+    for k in range(len(points)):
+        out[k] = _segment_distance(ax, ay, bx, by, points[k, 0], points[k, 1])
+    return out
 
 
 @dc.dataclass(frozen=True)
@@ -206,13 +207,9 @@ def _graph_kernel(sx: float, sy: float, gx: float, gy: float, centers: np.ndarra
         for v in range(u + 1, K):
             bx, by = nodes[v, 0], nodes[v, 1]
             abx, aby = bx - ax, by - ay
-            denom = max(abx * abx + aby * aby, 1e-300)
             ok = True
             for k in range(n):
-                acx, acy = ax - centers[k, 0], ay - centers[k, 1]
-                t = min(max(-(acx * abx + acy * aby) / denom, 0.0), 1.0)
-                acx, acy = acx + t * abx, acy + t * aby
-                if not np.sqrt(acx * acx + acy * acy) >= radii[k] - 1e-9:
+                if not _segment_distance(ax, ay, bx, by, centers[k, 0], centers[k, 1]) >= radii[k] - 1e-9:
                     ok = False
                     break
             for p in range(P):
@@ -259,7 +256,9 @@ def neighbourhood(i: int, positions: np.ndarray, goal: np.ndarray, params: Plann
     radius = params.neighbour_radius
     if len(others) <= params.neighbours and radius <= 0:
         return tuple(others)
-    d = _segment_point_distance(positions[i], goal, positions[others])
+    positions, goal = np.asarray(positions, float), np.asarray(goal, float)
+    d = _segment_distances(positions[i, 0], positions[i, 1], goal[0], goal[1],
+                           np.ascontiguousarray(positions[others]))
     order = [n for n in np.argsort(d, kind="stable") if radius <= 0 or d[n] <= radius]
     return tuple(sorted(others[n] for n in order[:params.neighbours]))
 
